@@ -1,0 +1,348 @@
+"""Run configuration: a dataclass schema, TOML loading, `--set` overrides and validation.
+
+Every section is a frozen dataclass; a whole run is one `RunConfig`. Errors name the key, the file
+and what is allowed, so a misspelt key never falls back to a silent default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import sys
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised only on Python 3.10
+    import tomli as tomllib
+
+
+class ConfigError(ValueError):
+    """A configuration file or override is invalid; the message names the key and the source."""
+
+
+def _range(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> dict:
+    return {"lo": lo, "hi": hi, "lo_open": lo_open}
+
+
+@dataclass(frozen=True)
+class GameConfig:
+    """Which environment to play and how its returns are discounted."""
+
+    name: str = "tictactoe"
+    discount: float = field(default=1.0, metadata=_range(0.0, 1.0, lo_open=True))
+    max_moves: int = field(default=0, metadata=_range(0))  # 0: the game's own limit
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Backbone and heads of the representation, dynamics and prediction functions."""
+
+    backbone: Literal["auto", "mlp", "resnet"] = "auto"
+    hidden_size: int = field(default=64, metadata=_range(1))  # MLP width and latent size
+    num_layers: int = field(default=2, metadata=_range(1))  # MLP depth per function
+    channels: int = field(default=32, metadata=_range(1))  # residual tower planes
+    num_blocks: int = field(default=2, metadata=_range(0))  # residual blocks per tower
+    head_channels: int = field(default=4, metadata=_range(1))  # planes in the prediction heads
+    value_head: Literal["scalar", "categorical"] = "scalar"
+    reward_head: Literal["scalar", "categorical"] = "scalar"
+    support_size: int = field(default=300, metadata=_range(1))  # bins -support..support
+    transform_epsilon: float = field(default=0.001, metadata=_range(0.0))
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Tree search at every move: PUCT (MuZero) or Gumbel MuZero."""
+
+    algorithm: Literal["puct", "gumbel"] = "puct"
+    num_simulations: int = field(default=25, metadata=_range(1))
+    pb_c_init: float = field(default=1.25, metadata=_range(0.0))
+    pb_c_base: float = field(default=19652.0, metadata=_range(0.0, lo_open=True))
+    root_dirichlet_alpha: float = field(default=0.3, metadata=_range(0.0, lo_open=True))
+    root_exploration_fraction: float = field(default=0.25, metadata=_range(0.0, 1.0))
+    # Known value bounds seed the min-max normalisation (board games: -1, 1); equal means none.
+    known_bounds_min: float = 0.0
+    known_bounds_max: float = 0.0
+    # Gumbel MuZero (Danihelka et al. 2022); defaults follow mctx.
+    max_num_considered_actions: int = field(default=16, metadata=_range(1))
+    gumbel_scale: float = field(default=1.0, metadata=_range(0.0))
+    maxvisit_init: float = field(default=50.0, metadata=_range(0.0))
+    value_scale: float = field(default=0.1, metadata=_range(0.0))
+    rescale_values: bool = True
+
+    @property
+    def known_bounds(self) -> tuple[float, float] | None:
+        """The (min, max) value bounds, or None when none are configured."""
+        if self.known_bounds_max > self.known_bounds_min:
+            return (self.known_bounds_min, self.known_bounds_max)
+        return None
+
+
+@dataclass(frozen=True)
+class SelfPlayConfig:
+    """Actors: how many games run in lockstep and how moves are chosen."""
+
+    num_actors: int = field(default=0, metadata=_range(0))  # 0: sized to the machine
+    games_per_actor: int = field(default=64, metadata=_range(1))  # B games in lockstep
+    # Acting temperature: T=1 for the first `temperature_moves` moves, then greedy (board games).
+    temperature_moves: int = field(default=30, metadata=_range(0))
+    # Piecewise schedule over training steps for single-agent games: (step, T) pairs.
+    temperature_schedule: tuple[tuple[float, float], ...] = ()
+    add_noise: bool = True
+    checkpoint_poll_seconds: float = field(default=1.0, metadata=_range(0.0))
+    games_per_segment: int = field(default=2000, metadata=_range(1))
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """Replay buffer: capacity, sampling and value targets."""
+
+    capacity: int = field(default=100_000, metadata=_range(1))  # positions
+    td_steps: int = field(default=0, metadata=_range(0))  # 0: Monte Carlo (to the game's end)
+    prioritized: bool = False
+    priority_alpha: float = field(default=1.0, metadata=_range(0.0))
+    priority_beta: float = field(default=1.0, metadata=_range(0.0))
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    """Learner: unroll, losses, optimizer and checkpoints."""
+
+    num_unroll_steps: int = field(default=5, metadata=_range(0))
+    batch_size: int = field(default=256, metadata=_range(1))
+    training_steps: int = field(default=10_000, metadata=_range(0))
+    optimizer: Literal["sgd", "adam"] = "adam"
+    learning_rate: float = field(default=3e-3, metadata=_range(0.0, lo_open=True))
+    lr_decay_rate: float = field(default=1.0, metadata=_range(0.0, 1.0, lo_open=True))
+    lr_decay_steps: int = field(default=100_000, metadata=_range(1))
+    lr_warmup_steps: int = field(default=0, metadata=_range(0))
+    momentum: float = field(default=0.9, metadata=_range(0.0, 1.0))
+    weight_decay: float = field(default=1e-4, metadata=_range(0.0))
+    max_grad_norm: float = field(default=0.0, metadata=_range(0.0))  # 0: no clipping
+    value_loss_weight: float = field(default=1.0, metadata=_range(0.0))
+    reward_loss_weight: float = field(default=1.0, metadata=_range(0.0))
+    policy_loss_weight: float = field(default=1.0, metadata=_range(0.0))
+    checkpoint_interval: int = field(default=100, metadata=_range(1))
+    # Training steps per new self-play position; 0 lets both sides run free.
+    train_ratio: float = field(default=0.0, metadata=_range(0.0))
+    min_replay_positions: int = field(default=1000, metadata=_range(0))
+    log_interval_seconds: float = field(default=5.0, metadata=_range(0.0))
+
+
+@dataclass(frozen=True)
+class EvaluationConfig:
+    """Periodic evaluation during training."""
+
+    opponent: str = "random"
+    games: int = field(default=20, metadata=_range(0))
+    interval_steps: int = field(default=500, metadata=_range(1))
+    num_simulations: int = field(default=0, metadata=_range(0))  # 0: the search config's
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """A whole run: one section per stage of the pipeline."""
+
+    name: str = "run"
+    seed: int = 0
+    device: str = "cpu"
+    game: GameConfig = GameConfig()
+    network: NetworkConfig = NetworkConfig()
+    search: SearchConfig = SearchConfig()
+    selfplay: SelfPlayConfig = SelfPlayConfig()
+    replay: ReplayConfig = ReplayConfig()
+    training: TrainingConfig = TrainingConfig()
+    evaluation: EvaluationConfig = EvaluationConfig()
+
+
+# --------------------------------------------------------------------------------------------------
+# Building dataclasses from plain dictionaries, with errors that say where.
+
+
+def _type_name(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    if origin is Literal:
+        return " | ".join(repr(a) for a in typing.get_args(tp))
+    if origin is tuple:
+        return "an array"
+    return getattr(tp, "__name__", str(tp))
+
+
+def _coerce(value: Any, tp: Any, key: str, source: str) -> Any:
+    """Check `value` against the annotation `tp`; convert it (int -> float, list -> tuple)."""
+    origin = typing.get_origin(tp)
+    bad = ConfigError(f"{source}: {key} = {value!r} is not valid; expected {_type_name(tp)}")
+    if origin is Literal:
+        if value not in typing.get_args(tp):
+            raise bad
+        return value
+    if origin in (typing.Union, types.UnionType):
+        for arg in typing.get_args(tp):
+            if arg is type(None) and value is None:
+                return None
+            try:
+                return _coerce(value, arg, key, source)
+            except ConfigError:
+                continue
+        raise bad
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, (list, tuple)):
+            raise bad
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(v, args[0], f"{key}[{i}]", source) for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise bad
+        return tuple(
+            _coerce(v, a, f"{key}[{i}]", source)
+            for i, (v, a) in enumerate(zip(value, args, strict=True))
+        )
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise bad
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise bad
+        return value
+    raise bad  # pragma: no cover - schema uses only the types above
+
+
+def _check_range(value: Any, meta: typing.Mapping, key: str, source: str) -> None:
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if lo is None and hi is None:
+        return
+    too_low = lo is not None and (value <= lo if meta.get("lo_open") else value < lo)
+    too_high = hi is not None and value > hi
+    if too_low or too_high:
+        left = "(" if meta.get("lo_open") else "["
+        lo_s = "-inf" if lo is None else f"{lo:g}"
+        hi_s = "inf" if hi is None else f"{hi:g}"
+        raise ConfigError(
+            f"{source}: {key} = {value!r} is out of range; allowed {left}{lo_s}, {hi_s}]"
+        )
+
+
+def _build(cls: type, data: typing.Mapping, prefix: str, source: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for key, value in data.items():
+        full = f"{prefix}{key}"
+        if key not in fields:
+            close = difflib.get_close_matches(key, list(fields), n=1)
+            hint = f"; did you mean '{prefix}{close[0]}'?" if close else ""
+            valid = ", ".join(sorted(fields))
+            raise ConfigError(f"{source}: unknown key '{full}'{hint} (valid keys: {valid})")
+        tp = hints[key]
+        if dataclasses.is_dataclass(tp):
+            if not isinstance(value, typing.Mapping):
+                raise ConfigError(f"{source}: '{full}' must be a table of keys, got {value!r}")
+            kwargs[key] = _build(tp, value, f"{full}.", source)
+        else:
+            converted = _coerce(value, tp, full, source)
+            _check_range(converted, fields[key].metadata, full, source)
+            kwargs[key] = converted
+    return cls(**kwargs)
+
+
+def _parse_override(text: str) -> tuple[list[str], Any]:
+    if "=" not in text:
+        raise ConfigError(f"--set {text!r}: expected KEY=VALUE, e.g. search.num_simulations=50")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw  # a bare word is a string: game.name=connect_four
+    return key.split("."), value
+
+
+def _merge(base: dict, path: list[str], value: Any) -> None:
+    node = base
+    for part in path[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ConfigError(f"--set: '{part}' is a value, not a section")
+        node = child
+    node[path[-1]] = value
+
+
+def from_dict(data: typing.Mapping, source: str = "<dict>") -> RunConfig:
+    """Build and validate a RunConfig from nested dictionaries (as TOML gives them)."""
+    return _build(RunConfig, data, "", source)
+
+
+def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] = ()) -> RunConfig:
+    """Load a TOML config file (or defaults when `path` is None) and apply `KEY=VALUE` overrides."""
+    data: dict = {}
+    source = "<defaults>"
+    if path is not None:
+        path = Path(path)
+        source = str(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise ConfigError(f"{source}: no such config file") from None
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"{source}: not valid TOML: {e}") from None
+        data.setdefault("name", path.stem)
+    base = from_dict(data, source)  # report file errors against the file alone
+    if not overrides:
+        return base
+    for text in overrides:
+        keys, value = _parse_override(text)
+        _merge(data, keys, value)
+    return from_dict(data, f"{source} with --set {' '.join(overrides)}")
+
+
+def to_dict(config: Any) -> dict:
+    """The config as nested plain dictionaries (tuples become lists), ready for TOML or JSON."""
+
+    def convert(v: Any) -> Any:
+        if isinstance(v, tuple):
+            return [convert(x) for x in v]
+        if isinstance(v, dict):
+            return {k: convert(x) for k, x in v.items()}
+        return v
+
+    return convert(dataclasses.asdict(config))
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, float):
+        return (
+            repr(v)
+            if v == v and abs(v) != float("inf")
+            else ("nan" if v != v else ("inf" if v > 0 else "-inf"))
+        )
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return str(v)
+
+
+def to_toml(config: RunConfig) -> str:
+    """Serialise a RunConfig to TOML text that `load_config` reads back to an equal config."""
+    data = to_dict(config)
+    lines = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
+    for section, values in data.items():
+        if isinstance(values, dict):
+            lines.append(f"\n[{section}]")
+            lines += [f"{k} = {_toml_value(v)}" for k, v in values.items()]
+    return "\n".join(lines) + "\n"
