@@ -1,0 +1,202 @@
+"""MuZeroNetwork: representation h, dynamics g and prediction f behind two inference calls.
+
+- `initial_inference(obs)`   = h then f: s0 = h(o), (p0, v0) = f(s0).
+- `recurrent_inference(s, a)` = g then f: (s', r) = g(s, a), (p, v) = f(s').
+
+Hidden states are min-max scaled to [0, 1] per sample after h and after every g step (App. G),
+the same range as the action planes they are concatenated with.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import torch
+from torch import nn
+
+from muzero.config import NetworkConfig
+from muzero.networks.heads import ScalarHead
+
+
+class NetworkOutput(NamedTuple):
+    """One inference step over a batch of B states."""
+
+    hidden: torch.Tensor  # [B, *latent_shape]
+    value: torch.Tensor  # [B] scalar value, from the side to move
+    reward: torch.Tensor  # [B] scalar reward of the step into this state (0 at the root)
+    policy_logits: torch.Tensor  # [B, A]
+    value_logits: torch.Tensor  # [B, value_head.size]
+    reward_logits: torch.Tensor  # [B, reward_head.size] (zeros at the root)
+
+
+def scale_hidden_state(s: torch.Tensor) -> torch.Tensor:
+    """Min-max scale each sample of s [B, ...] to [0, 1] over all its elements."""
+    flat = s.flatten(1)
+    lo = flat.min(dim=1, keepdim=True).values
+    hi = flat.max(dim=1, keepdim=True).values
+    return ((flat - lo) / (hi - lo).clamp_min(1e-5)).view_as(s)
+
+
+def _mlp(sizes: list[int], activate_last: bool = False) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
+        layers.append(nn.Linear(n_in, n_out))
+        if i < len(sizes) - 2 or activate_last:
+            layers += [nn.LayerNorm(n_out), nn.ReLU()]
+    return nn.Sequential(*layers)
+
+
+class ResidualBlock(nn.Module):
+    """Two 3x3 convs with batch norm and a skip connection (AlphaZero tower block)."""
+
+    def __init__(self, channels: int):
+        super().__init__()
+        self.conv1 = nn.Conv2d(channels, channels, 3, padding=1, bias=False)
+        self.bn1 = nn.BatchNorm2d(channels)
+        self.conv2 = nn.Conv2d(channels, channels, 3, padding=1, bias=False)
+        self.bn2 = nn.BatchNorm2d(channels)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x [B, C, H, W] -> [B, C, H, W]."""
+        y = torch.relu(self.bn1(self.conv1(x)))
+        return torch.relu(x + self.bn2(self.conv2(y)))
+
+
+def _tower(in_channels: int, channels: int, num_blocks: int) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(in_channels, channels, 3, padding=1, bias=False),
+        nn.BatchNorm2d(channels),
+        nn.ReLU(),
+        *[ResidualBlock(channels) for _ in range(num_blocks)],
+    )
+
+
+class _ConvHead(nn.Module):
+    """AlphaZero-style head: a 1x1 conv that cuts the planes, then fully connected layers."""
+
+    def __init__(self, channels: int, head_channels: int, area: int, hidden: int, out: int):
+        super().__init__()
+        self.conv = nn.Sequential(
+            nn.Conv2d(channels, head_channels, 1, bias=False),
+            nn.BatchNorm2d(head_channels),
+            nn.ReLU(),
+        )
+        self.fc = _mlp([head_channels * area, hidden, out])
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x [B, C, H, W] -> [B, out]."""
+        return self.fc(self.conv(x).flatten(1))
+
+
+class MuZeroNetwork(nn.Module):
+    """h, g and f for one game; the backbone is an MLP (vectors) or a residual tower (planes)."""
+
+    def __init__(self, observation_shape: tuple[int, ...], num_actions: int, config: NetworkConfig):
+        super().__init__()
+        self.observation_shape = tuple(observation_shape)
+        self.num_actions = num_actions
+        self.config = config
+        self.value_head = ScalarHead(
+            config.value_head, config.support_size, config.transform_epsilon
+        )
+        self.reward_head = ScalarHead(
+            config.reward_head, config.support_size, config.transform_epsilon
+        )
+        backbone = config.backbone
+        if backbone == "auto":
+            backbone = "resnet" if len(self.observation_shape) == 3 else "mlp"
+        if backbone == "resnet" and len(self.observation_shape) != 3:
+            raise ValueError(
+                f"network.backbone = 'resnet' needs [C, H, W] observations, got {observation_shape}"
+            )
+        self.backbone = backbone
+        if backbone == "mlp":
+            self._build_mlp(config)
+        else:
+            self._build_resnet(config)
+
+    # -- construction --
+
+    def _build_mlp(self, c: NetworkConfig) -> None:
+        n_obs = math.prod(self.observation_shape)
+        width = [c.hidden_size] * c.num_layers
+        self.latent_shape: tuple[int, ...] = (c.hidden_size,)
+        self.repr_net = _mlp([n_obs, *width, c.hidden_size])
+        self.dyn_net = _mlp([c.hidden_size + self.num_actions, *width, c.hidden_size])
+        self.reward_net = _mlp([c.hidden_size, c.hidden_size, self.reward_head.size])
+        self.policy_net = _mlp([c.hidden_size, *width, self.num_actions])
+        self.value_net = _mlp([c.hidden_size, *width, self.value_head.size])
+
+    def _build_resnet(self, c: NetworkConfig) -> None:
+        in_channels, height, width = self.observation_shape
+        area = height * width
+        self.latent_shape = (c.channels, height, width)
+        self.repr_net = _tower(in_channels, c.channels, c.num_blocks)
+        # The action enters g as one-hot planes tiled over the board (App. E).
+        self.dyn_net = _tower(c.channels + self.num_actions, c.channels, c.num_blocks)
+        self.reward_net = _ConvHead(
+            c.channels, c.head_channels, area, c.hidden_size, self.reward_head.size
+        )
+        self.policy_net = _ConvHead(
+            c.channels, c.head_channels, area, c.hidden_size, self.num_actions
+        )
+        self.value_net = _ConvHead(
+            c.channels, c.head_channels, area, c.hidden_size, self.value_head.size
+        )
+
+    # -- the three functions --
+
+    def representation(self, observation: torch.Tensor) -> torch.Tensor:
+        """h: observations [B, *observation_shape] -> hidden states [B, *latent_shape] in [0, 1]."""
+        x = observation.float()
+        if self.backbone == "mlp":
+            x = x.flatten(1)
+        return scale_hidden_state(self.repr_net(x))
+
+    def dynamics(
+        self, hidden: torch.Tensor, action: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """g: (hidden [B, *latent], action [B]) -> (next hidden [B, *latent], reward [B, R])."""
+        one_hot = nn.functional.one_hot(action.long(), self.num_actions).to(hidden.dtype)
+        if self.backbone == "mlp":
+            x = torch.cat([hidden, one_hot], dim=1)
+        else:
+            planes = one_hot[:, :, None, None].expand(-1, -1, *hidden.shape[2:])
+            x = torch.cat([hidden, planes], dim=1)
+        next_hidden = scale_hidden_state(self.dyn_net(x))
+        return next_hidden, self.reward_net(next_hidden)
+
+    def prediction(self, hidden: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """f: hidden [B, *latent] -> (policy logits [B, A], value logits [B, V])."""
+        return self.policy_net(hidden), self.value_net(hidden)
+
+    # -- inference --
+
+    def initial_inference(self, observation: torch.Tensor) -> NetworkOutput:
+        """h then f on observations [B, *observation_shape]."""
+        hidden = self.representation(observation)
+        policy_logits, value_logits = self.prediction(hidden)
+        batch = observation.shape[0]
+        reward_logits = torch.zeros(batch, self.reward_head.size, device=hidden.device)
+        return NetworkOutput(
+            hidden=hidden,
+            value=self.value_head.to_scalar(value_logits),
+            reward=torch.zeros(batch, device=hidden.device),
+            policy_logits=policy_logits,
+            value_logits=value_logits,
+            reward_logits=reward_logits,
+        )
+
+    def recurrent_inference(self, hidden: torch.Tensor, action: torch.Tensor) -> NetworkOutput:
+        """g then f on hidden states [B, *latent] and actions [B]."""
+        next_hidden, reward_logits = self.dynamics(hidden, action)
+        policy_logits, value_logits = self.prediction(next_hidden)
+        return NetworkOutput(
+            hidden=next_hidden,
+            value=self.value_head.to_scalar(value_logits),
+            reward=self.reward_head.to_scalar(reward_logits),
+            policy_logits=policy_logits,
+            value_logits=value_logits,
+            reward_logits=reward_logits,
+        )

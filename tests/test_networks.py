@@ -1,0 +1,66 @@
+"""MuZeroNetwork shapes, hidden-state scaling and heads (FIDELITY 1.1, 1.2, 2.x)."""
+
+import pytest
+import torch
+
+from muzero.config import NetworkConfig
+from muzero.networks import MuZeroNetwork, ScalarHead, scale_hidden_state
+
+
+@pytest.mark.parametrize(
+    "shape, backbone, latent",
+    [((2, 3, 3), "auto", (8, 3, 3)), ((4,), "auto", (16,)), ((2, 6, 7), "mlp", (16,))],
+)
+@pytest.mark.parametrize("head", ["scalar", "categorical"])
+def test_shapes_and_scaled_hidden_states(shape, backbone, latent, head):
+    config = NetworkConfig(
+        backbone=backbone,
+        hidden_size=16,
+        channels=8,
+        num_blocks=1,
+        value_head=head,
+        reward_head=head,
+        support_size=10,
+    )
+    net = MuZeroNetwork(shape, 7, config).eval()
+    obs = torch.randn(5, *shape)
+    out = net.initial_inference(obs)
+    assert out.hidden.shape == (5, *latent)
+    assert out.value.shape == (5,) and out.policy_logits.shape == (5, 7)
+    assert torch.all(out.reward == 0)
+    nxt = net.recurrent_inference(out.hidden, torch.tensor([0, 1, 2, 3, 6]))
+    assert nxt.hidden.shape == out.hidden.shape and nxt.reward.shape == (5,)
+    assert nxt.value_logits.shape == (5, 1 if head == "scalar" else 21)
+    for hidden in (out.hidden, nxt.hidden):
+        flat = hidden.flatten(1)
+        assert torch.allclose(flat.min(1).values, torch.zeros(5), atol=1e-6)
+        assert torch.allclose(flat.max(1).values, torch.ones(5), atol=1e-4)
+    if head == "scalar":
+        assert torch.all(nxt.value.abs() <= 1)
+
+
+def test_scale_hidden_state_constant_input_is_finite():
+    s = torch.full((2, 4), 3.0)
+    assert torch.all(scale_hidden_state(s) == 0)
+
+
+def test_action_changes_dynamics():
+    net = MuZeroNetwork((2, 3, 3), 9, NetworkConfig(channels=8, num_blocks=1)).eval()
+    hidden = net.initial_inference(torch.randn(1, 2, 3, 3)).hidden.repeat(2, 1, 1, 1)
+    nxt = net.recurrent_inference(hidden, torch.tensor([0, 8]))
+    assert not torch.allclose(nxt.hidden[0], nxt.hidden[1])
+
+
+def test_resnet_needs_planes():
+    with pytest.raises(ValueError, match="needs \\[C, H, W\\]"):
+        MuZeroNetwork((4,), 2, NetworkConfig(backbone="resnet"))
+
+
+def test_heads_losses():
+    scalar = ScalarHead("scalar", 1, 0.001)
+    assert float(scalar.loss(torch.zeros(1, 1), torch.tensor([1.0]))) == pytest.approx(1.0)
+    cat = ScalarHead("categorical", 5, 0.001)
+    logits = torch.full((1, 11), -1e9)
+    logits[0, 5] = 0.0  # all mass on bin 0
+    assert float(cat.to_scalar(logits)) == pytest.approx(0.0, abs=1e-6)
+    assert float(cat.loss(logits, torch.tensor([0.0]))) == pytest.approx(0.0, abs=1e-6)
