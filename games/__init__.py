@@ -1,0 +1,50 @@
+"""Game adapters: vectorised board games (numpy kernels and pettingzoo) and baseline opponents.
+
+`make(name, num_envs)` builds a `VectorGame`; `backend="auto"` picks the numpy kernel where one
+exists (tic-tac-toe, connect four) and pettingzoo otherwise (go, chess).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from games.base import BoardVectorGame, VectorGame, unknown_name_error
+
+__all__ = ["BACKENDS", "GAMES", "BoardVectorGame", "VectorGame", "make"]
+
+# name -> backends it has; the first is what "auto" picks.
+GAMES: dict[str, tuple[str, ...]] = {
+    "tictactoe": ("fast", "pettingzoo"),
+    "connect_four": ("fast", "pettingzoo"),
+    "go": ("pettingzoo",),
+    "chess": ("pettingzoo",),
+}
+BACKENDS = ("auto", "fast", "pettingzoo")
+
+
+def make(
+    name: str, num_envs: int, seed: int = 0, backend: str = "auto", **env_kwargs: Any
+) -> VectorGame:
+    """Build `num_envs` games of `name`; `env_kwargs` go to pettingzoo (e.g. go's board_size)."""
+    if name not in GAMES:
+        raise unknown_name_error("game", name, GAMES)
+    if backend not in BACKENDS:
+        raise unknown_name_error("backend", backend, BACKENDS)
+    chosen = GAMES[name][0] if backend == "auto" else backend
+    if chosen not in GAMES[name]:
+        raise ValueError(
+            f"game {name!r} has no {chosen!r} backend; it has: {', '.join(GAMES[name])}"
+        )
+    if chosen == "fast":
+        if env_kwargs:
+            raise ValueError(f"the fast {name} backend takes no options, got {sorted(env_kwargs)}")
+        if name == "tictactoe":
+            from games.tictactoe import TicTacToe
+
+            return TicTacToe(num_envs, seed=seed)
+        from games.connect_four import ConnectFour
+
+        return ConnectFour(num_envs, seed=seed)
+    from games.pettingzoo_board import PettingZooBoardGame
+
+    return PettingZooBoardGame(name, num_envs, seed=seed, **env_kwargs)

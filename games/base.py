@@ -1,0 +1,267 @@
+"""The vectorised game interface shared by every game adapter.
+
+Conventions that every `VectorGame` follows:
+
+- All arrays are over the B games (`num_envs`) stepped in lockstep.
+- `observation()` is channels-first and seen from the side to move.
+- `step(actions)` returns the reward of the player who just moved and `done`, which is True only
+  on the step that ended a game. A finished game is frozen until `reset(mask)` restarts it: its
+  action is not read, its reward is 0, its `done` is False and its legal mask is all False, so a
+  caller may keep stepping all B games while some wait.
+- An illegal action for a live game raises `ValueError` before any game changes (pettingzoo would
+  end the game with -1 for the mover instead).
+- After the final move, `to_play` and `observation()` pass to the next player, as in pettingzoo.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+@runtime_checkable
+class VectorGame(Protocol):
+    """B independent copies of a game stepped in lockstep; all arrays are over the B games."""
+
+    name: str
+    num_envs: int
+    num_actions: int
+    num_players: int
+    observation_shape: tuple[int, ...]
+    observation_dtype: np.dtype
+    max_moves: int
+
+    def reset(self, mask: np.ndarray | None = None, seed: int | None = None) -> None:
+        """Reset all games, or those where `mask` [B] is True."""
+        ...
+
+    def observation(self) -> np.ndarray:
+        """Return [B, *observation_shape] observations from the side to move."""
+        ...
+
+    def legal_mask(self) -> np.ndarray:
+        """Return the [B, A] bool mask of legal actions (all False for finished games)."""
+        ...
+
+    def to_play(self) -> np.ndarray:
+        """Return the [B] int8 index of the player to move."""
+        ...
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Play `actions` [B]; return (reward of the mover [B] float32, done [B] bool)."""
+        ...
+
+    def render(self, index: int) -> str:
+        """Return a human-readable board of game `index`."""
+        ...
+
+
+@runtime_checkable
+class BoardVectorGame(VectorGame, Protocol):
+    """A two-player board game that also exposes its move history, for opponents and logs."""
+
+    def history(self, index: int) -> list[int]:
+        """Return the actions played in game `index` since its last reset."""
+        ...
+
+    def is_over(self) -> np.ndarray:
+        """Return [B] bool: True where the game has ended and waits for a reset."""
+        ...
+
+
+def reset_mask(mask: np.ndarray | None, num_envs: int) -> np.ndarray:
+    """Turn an optional reset mask into a [B] bool array, checking its shape."""
+    if mask is None:
+        return np.ones(num_envs, dtype=bool)
+    mask = np.asarray(mask, dtype=bool)
+    if mask.shape != (num_envs,):
+        raise ValueError(f"reset mask must have shape ({num_envs},), got {mask.shape}")
+    return mask
+
+
+def check_actions(actions: np.ndarray, num_envs: int) -> np.ndarray:
+    """Return `actions` as a [B] int64 array, raising ValueError on a wrong shape or dtype."""
+    actions = np.asarray(actions)
+    if actions.shape != (num_envs,):
+        raise ValueError(f"actions must have shape ({num_envs},), got {actions.shape}")
+    if not np.issubdtype(actions.dtype, np.integer):
+        raise ValueError(f"actions must be integers, got dtype {actions.dtype}")
+    return actions.astype(np.int64, copy=False)
+
+
+def raise_illegal(game: str, games: np.ndarray, actions: np.ndarray) -> None:
+    """Raise the ValueError for illegal actions in the given game indices."""
+    shown = ", ".join(f"game {g}: action {a}" for g, a in zip(games[:8], actions[:8], strict=True))
+    more = f" (+{len(games) - 8} more)" if len(games) > 8 else ""
+    raise ValueError(f"illegal action in {game}: {shown}{more}")
+
+
+def unknown_name_error(kind: str, name: str, known: Iterable[str]) -> ValueError:
+    """Build a ValueError for an unknown name that lists the known ones and the closest match."""
+    known = sorted(known)
+    close = difflib.get_close_matches(name, known, n=1, cutoff=0.5)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return ValueError(f"unknown {kind} {name!r}; known: {', '.join(known)}{hint}")
+
+
+def channels_first(raw: np.ndarray, shape_hwc: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
+    """Move the trailing channel axis of [..., H, W, C] pettingzoo planes to [..., C, H, W]."""
+    raw = np.asarray(raw)
+    if raw.shape[-len(shape_hwc) :] != shape_hwc:
+        raise ValueError(
+            f"expected a pettingzoo observation of shape [..., {shape_hwc}], got {raw.shape}"
+        )
+    return np.ascontiguousarray(np.moveaxis(raw, -1, -3), dtype=dtype)
+
+
+class ArrayBoardGame:
+    """A numpy kernel for two-player games that place one stone a move and win by a line.
+
+    A subclass gives the board size, the lines (tuples of cells) that win, and how an action maps
+    to the cell it fills. The board is [B, cells + 1] int8 holding 0 (empty), 1 (first player) or
+    2 (second player); the extra last cell stays empty forever, so padded line tables can point
+    at it and never match.
+    """
+
+    name: str = ""
+    num_actions: int = 0
+    num_players: int = 2
+    rows: int = 0
+    cols: int = 0
+    observation_dtype: np.dtype = np.dtype(np.int8)
+    # Lines through each cell, [cells, L, K] cell indices, padded with the sentinel cell.
+    cell_lines: np.ndarray
+
+    def __init__(self, num_envs: int, seed: int = 0) -> None:
+        """Create `num_envs` games at the start position; the games are deterministic."""
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be at least 1, got {num_envs}")
+        self.num_envs = num_envs
+        self.num_cells = self.rows * self.cols
+        self.max_moves = self.num_cells
+        self.observation_shape = (2, self.rows, self.cols)
+        self.seed = seed
+        self._board = np.zeros((num_envs, self.num_cells + 1), dtype=np.int8)
+        self._to_play = np.zeros(num_envs, dtype=np.int8)
+        self._over = np.zeros(num_envs, dtype=bool)
+        self._winner = np.full(num_envs, -1, dtype=np.int8)
+        self._moves = np.zeros(num_envs, dtype=np.int64)
+        self._history = np.full((num_envs, self.max_moves), -1, dtype=np.int16)
+
+    def reset(self, mask: np.ndarray | None = None, seed: int | None = None) -> None:
+        """Reset all games, or those where `mask` [B] is True; `seed` is unused (no chance)."""
+        m = reset_mask(mask, self.num_envs)
+        self._board[m] = 0
+        self._to_play[m] = 0
+        self._over[m] = False
+        self._winner[m] = -1
+        self._moves[m] = 0
+        self._history[m] = -1
+        self._reset_extra(m)
+
+    def observation(self) -> np.ndarray:
+        """Return [B, 2, rows, cols] int8: plane 0 the mover's stones, plane 1 the opponent's."""
+        board = self._board[:, : self.num_cells]
+        mine = (self._to_play + 1)[:, None]
+        obs = np.empty((self.num_envs, 2, self.num_cells), dtype=np.int8)
+        obs[:, 0] = board == mine
+        obs[:, 1] = (board != 0) & (board != mine)
+        return obs.reshape(self.num_envs, *self.observation_shape)
+
+    def legal_mask(self) -> np.ndarray:
+        """Return the [B, A] bool legal-action mask; all False for finished games."""
+        return self._legal_all() & ~self._over[:, None]
+
+    def to_play(self) -> np.ndarray:
+        """Return the [B] int8 index of the player to move (0 moves first)."""
+        return self._to_play.copy()
+
+    def is_over(self) -> np.ndarray:
+        """Return [B] bool: True where the game has ended and waits for a reset."""
+        return self._over.copy()
+
+    def winner(self) -> np.ndarray:
+        """Return [B] int8: the winning player of a finished game, -1 for a draw or a live game."""
+        return self._winner.copy()
+
+    def history(self, index: int) -> list[int]:
+        """Return the actions played in game `index` since its last reset."""
+        return self._history[index, : self._moves[index]].tolist()
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Play `actions` [B]; return (reward of the mover [B] float32, done [B] bool)."""
+        actions = check_actions(actions, self.num_envs)
+        reward = np.zeros(self.num_envs, dtype=np.float32)
+        done = np.zeros(self.num_envs, dtype=bool)
+        idx = np.flatnonzero(~self._over)
+        if idx.size == 0:
+            return reward, done
+        act = actions[idx]
+        in_range = (act >= 0) & (act < self.num_actions)
+        cells = self._target_cells(idx, np.where(in_range, act, 0))
+        bad = ~in_range | (cells < 0)
+        if bad.any():
+            raise_illegal(self.name, idx[bad], act[bad])
+
+        piece = (self._to_play[idx] + 1).astype(np.int8)
+        self._board[idx, cells] = piece
+        self._after_place(idx, act)
+        # Only a line through the new stone can be new: earlier lines would have ended the game.
+        lines = self.cell_lines[cells]
+        win = (self._board[idx[:, None, None], lines] == piece[:, None, None]).all(-1).any(-1)
+        self._history[idx, self._moves[idx]] = act
+        self._moves[idx] += 1
+        ended = win | (self._moves[idx] == self.num_cells)
+
+        reward[idx] = win
+        done[idx] = ended
+        self._over[idx] = ended
+        self._winner[idx[win]] = self._to_play[idx[win]]
+        self._to_play[idx] ^= 1
+        return reward, done
+
+    def render(self, index: int) -> str:
+        """Return the board of game `index` ('x' moved first) and a status line."""
+        grid = self._board[index, : self.num_cells].reshape(self.rows, self.cols)
+        lines = self._render_rows(grid)
+        if self._over[index]:
+            w = int(self._winner[index])
+            status = "draw" if w < 0 else f"{'xo'[w]} won"
+        else:
+            status = f"{'xo'[int(self._to_play[index])]} to play"
+        return "\n".join([*lines, status])
+
+    # Subclass hooks.
+
+    def _legal_all(self) -> np.ndarray:
+        """Return the [B, A] legality by board content alone."""
+        raise NotImplementedError
+
+    def _target_cells(self, idx: np.ndarray, act: np.ndarray) -> np.ndarray:
+        """Return the cell each action fills in games `idx`, or -1 where it is illegal."""
+        raise NotImplementedError
+
+    def _after_place(self, idx: np.ndarray, act: np.ndarray) -> None:
+        """Update any extra state after stones were placed."""
+
+    def _reset_extra(self, mask: np.ndarray) -> None:
+        """Reset any extra state of the games in `mask`."""
+
+    def _render_rows(self, grid: np.ndarray) -> list[str]:
+        """Return the text rows of one [rows, cols] board."""
+        raise NotImplementedError
+
+
+def line_table(lines: list[tuple[int, ...]], num_cells: int) -> np.ndarray:
+    """Build the [cells, L, K] table of the lines through each cell, padded with the sentinel."""
+    per_cell = [[line for line in lines if c in line] for c in range(num_cells)]
+    width = max(len(p) for p in per_cell)
+    k = len(lines[0])
+    table = np.full((num_cells, width, k), num_cells, dtype=np.int64)
+    for c, ls in enumerate(per_cell):
+        if ls:
+            table[c, : len(ls)] = ls
+    return table
