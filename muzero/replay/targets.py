@@ -1,0 +1,59 @@
+"""Value and reward targets of one game (FIDELITY 4.2, 4.3, 4.8).
+
+Storage convention: `rewards[t]` is u_{t+1}, the reward the mover received right after action t.
+Two-player zero-sum games flip the sign at every ply, so the per-ply discount is -gamma (the
+mctx convention, FIDELITY 3.8): values are always from the side to move.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def ply_discount(discount: float, two_player: bool) -> float:
+    """The factor from one position's value to the previous one's: -gamma in two-player games."""
+    return -discount if two_player else discount
+
+
+def n_step_values(
+    rewards: np.ndarray,
+    root_values: np.ndarray,
+    td_steps: int,
+    discount: float,
+    terminated: bool = True,
+) -> np.ndarray:
+    """z_t = sum_{i<n} d^i u_{t+1+i} + d^n nu_{t+n} for every t of one game [T] -> [T].
+
+    `discount` is the per-ply factor d (use `ply_discount`). td_steps = 0 means Monte Carlo
+    (n = infinity). Past the end of a terminated game the bootstrap term is 0 (absorbing states);
+    for a cut (truncated) game the bootstrap falls back to the last stored root value nu_{T-1}.
+    """
+    rewards = np.asarray(rewards, dtype=np.float64)
+    root_values = np.asarray(root_values, dtype=np.float64)
+    length = len(rewards)
+    n = length if td_steps <= 0 else td_steps
+    # returns[t] = sum_{i >= 0} d^i u_{t+1+i}: discounted rewards from t to the end of the game.
+    returns = np.zeros(length + 1)
+    for t in range(length - 1, -1, -1):
+        returns[t] = rewards[t] + discount * returns[t + 1]
+    t = np.arange(length)
+    if terminated:
+        steps = np.minimum(n, length - t)  # how many rewards the window covers
+        end = t + steps
+        bootstrap = np.where(end < length, root_values[np.minimum(end, length - 1)], 0.0)
+    else:
+        steps = np.minimum(n, length - 1 - t)
+        end = t + steps
+        bootstrap = root_values[end]
+    dn = discount ** steps.astype(np.float64)
+    z = returns[t] - dn * returns[end] + dn * bootstrap
+    return z.astype(np.float32)
+
+
+def reward_targets(rewards: np.ndarray) -> np.ndarray:
+    """u_t aligned as pc2 (FIDELITY 4.3): [T] rewards -> [T+1] targets, u_0 = 0, u_t = rewards[t-1].
+
+    Index T is the first absorbing state, whose target is the last real reward.
+    """
+    rewards = np.asarray(rewards, dtype=np.float32)
+    return np.concatenate([np.zeros(1, np.float32), rewards])

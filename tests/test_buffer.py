@@ -1,0 +1,84 @@
+"""Replay buffer windows, absorbing states, capacity and priorities (FIDELITY 4.2-4.8, 4.13)."""
+
+import numpy as np
+import pytest
+
+from muzero.config import ReplayConfig
+from muzero.replay.buffer import ReplayBuffer
+from muzero.replay.records import GameRecord
+
+
+def make_game(length: int, num_actions: int = 3, offset: float = 0.0, terminated=True):
+    t = np.arange(length)
+    policy = np.zeros((length, num_actions), np.float32)
+    policy[t, t % num_actions] = 1.0
+    return GameRecord(
+        observations=(t[:, None] + offset).astype(np.float32),
+        actions=(t % num_actions).astype(np.int64),
+        rewards=(t + 1 + offset).astype(np.float32),
+        to_play=np.zeros(length, np.int8),
+        legal_masks=np.ones((length, num_actions), bool),
+        root_values=np.zeros(length, np.float32),
+        policy_targets=policy,
+        terminated=terminated,
+    )
+
+
+def make_buffer(capacity=1000, td_steps=1, prioritized=False, two_player=False):
+    config = ReplayConfig(capacity=capacity, td_steps=td_steps, prioritized=prioritized)
+    return ReplayBuffer(config, (1,), np.float32, 3, discount=1.0, two_player=two_player)
+
+
+def test_window_with_absorbing_states():
+    buffer = make_buffer(td_steps=1)
+    buffer.add(make_game(4))
+    rng = np.random.default_rng(0)
+    batch = buffer.sample(64, 3, rng)
+    for i in range(64):
+        t = int(batch.observation[i, 0])
+        for k in range(4):
+            inside = t + k < 4
+            assert batch.policy_mask[i, k] == inside
+            assert batch.value_mask[i, k] == 1  # a terminated game: absorbing value 0 is a target
+            # td_steps=1 and zero root values: z_t = u_{t+1} = rewards[t] = t + 1.
+            assert batch.target_value[i, k] == (t + k + 1 if inside else 0)
+            if k >= 1:
+                expected_reward = t + k if t + k - 1 < 4 else 0  # u_{t+k} = rewards[t+k-1]
+                assert batch.target_reward[i, k] == expected_reward
+            if k < 3 and inside:
+                assert batch.actions[i, k] == (t + k) % 3
+        assert batch.target_policy[i, 0].sum() == 1
+
+
+def test_truncated_game_masks_values_past_the_cut():
+    buffer = make_buffer(td_steps=2)
+    buffer.add(make_game(3, terminated=False))
+    batch = buffer.sample(32, 4, np.random.default_rng(1))
+    t = batch.observation[:, 0].astype(int)
+    k = np.arange(5)
+    np.testing.assert_array_equal(batch.value_mask, (t[:, None] + k < 3).astype(np.float32))
+
+
+def test_capacity_evicts_oldest_whole_games():
+    buffer = make_buffer(capacity=10)
+    for g in range(5):
+        buffer.add(make_game(4, offset=100 * g))
+    assert len(buffer) == 8 and buffer.num_games == 2  # whole games, never over capacity
+    observations = buffer.sample(200, 0, np.random.default_rng(2)).observation[:, 0]
+    assert observations.min() >= 300  # games 0-2 were evicted
+    assert buffer.games_added == 5 and buffer.positions_added == 20
+
+
+def test_prioritized_sampling_follows_priorities():
+    buffer = make_buffer(prioritized=True)
+    buffer.add(make_game(4))
+    buffer.update_priorities(np.arange(4), np.array([0.0, 0.0, 0.0, 1.0]))
+    batch = buffer.sample(100, 0, np.random.default_rng(3))
+    assert (batch.index == 3).mean() > 0.99
+    # P(3) ~ 1 gives the smallest IS weight; weights are normalised by the batch maximum.
+    assert batch.weight.max() == pytest.approx(1.0)
+
+
+def test_empty_buffer_raises():
+    with pytest.raises(ValueError, match="empty"):
+        make_buffer().sample(1, 1, np.random.default_rng(0))
