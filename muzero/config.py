@@ -67,6 +67,9 @@ class SearchConfig:
     # Known value bounds seed the min-max normalisation (board games: -1, 1); equal means none.
     known_bounds_min: float = 0.0
     known_bounds_max: float = 0.0
+    # The value term of an unvisited child in pUCT: "minimum" is pc2's 0 after normalisation (the
+    # tree minimum); "parent" is the parent's mean value, as EfficientZero and LightZero do.
+    unvisited_value: Literal["minimum", "parent"] = "minimum"
     # Gumbel MuZero (Danihelka et al. 2022); defaults follow mctx.
     max_num_considered_actions: int = field(default=16, metadata=_range(1))
     gumbel_scale: float = field(default=1.0, metadata=_range(0.0))
@@ -106,6 +109,9 @@ class ReplayConfig:
     prioritized: bool = False
     priority_alpha: float = field(default=1.0, metadata=_range(0.0))
     priority_beta: float = field(default=1.0, metadata=_range(0.0))
+    # Apply a random symmetry of the board (as the game declares them) to each sample: AlphaGo
+    # Zero's augmentation, not in the MuZero paper. Games without symmetries ignore it.
+    augment_symmetries: bool = False
 
 
 @dataclass(frozen=True)

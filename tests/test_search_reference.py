@@ -133,8 +133,12 @@ def reference_puct(
     known_bounds: tuple[float, float] | None = None,
     c1: float = 1.25,
     c2: float = 19652.0,
+    unvisited_parent: bool = False,
 ) -> list[int]:
-    """Root visit counts of MuZero's search (App. B, pc2 ucb_score) from root b."""
+    """Root visit counts of MuZero's search (App. B, pc2 ucb_score) from root b.
+
+    With `unvisited_parent` an unvisited child is valued at its parent's mean value (EZ, LZ).
+    """
     sd = -discount if two_player else discount
     root, root_path = _root(model, b, legal)
     stats = list(known_bounds) if known_bounds else [math.inf, -math.inf]
@@ -147,7 +151,10 @@ def reference_puct(
         n = child.visit_count if child else 0
         c = c1 + math.log((parent.visit_count + c2 + 1) / c2)
         prior_term = parent.prior[action] * math.sqrt(parent.visit_count) / (1 + n) * c
-        value_term = normalize(child.reward + sd * child.value()) if child else 0.0
+        if child:
+            value_term = normalize(child.reward + sd * child.value())
+        else:
+            value_term = normalize(parent.value()) if unvisited_parent else 0.0
         return value_term + prior_term
 
     for _ in range(num_simulations):
@@ -272,9 +279,10 @@ CASES = [
 ]
 
 
+@pytest.mark.parametrize("unvisited", ["minimum", "parent"])
 @pytest.mark.parametrize(("two_player", "discount", "known_bounds"), CASES)
 def test_puct_matches_reference(
-    two_player: bool, discount: float, known_bounds: tuple[float, float] | None
+    two_player: bool, discount: float, known_bounds: tuple[float, float] | None, unvisited: str
 ) -> None:
     batch, num_simulations = 6, 40
     bounds = (
@@ -282,7 +290,7 @@ def test_puct_matches_reference(
         if known_bounds is None
         else dict(known_bounds_min=known_bounds[0], known_bounds_max=known_bounds[1])
     )
-    config = SearchConfig(num_simulations=num_simulations, **bounds)
+    config = SearchConfig(num_simulations=num_simulations, unvisited_value=unvisited, **bounds)
     for seed in range(8):
         num_actions = 2 + seed % 5
         model = PathModel(seed, num_actions, reward_scale=0.0 if two_player and seed % 2 else 1.0)
@@ -294,7 +302,8 @@ def test_puct_matches_reference(
         )  # fmt: skip
         for b in range(batch):
             expected = reference_puct(
-                model, b, legal[b].tolist(), num_simulations, discount, two_player, known_bounds
+                model, b, legal[b].tolist(), num_simulations, discount, two_player, known_bounds,
+                unvisited_parent=unvisited == "parent",
             )
             assert result.visit_counts[b].tolist() == expected, (seed, b)
 

@@ -7,7 +7,9 @@ Decisions (FIDELITY 3.2, 3.4, 3.11, 9.2, 9.4):
 - ties in the pUCT score go to the lowest action index (deterministic, reproducible tests);
 - the min-max statistics of each tree are seeded with `known_bounds` and updated during backup with
   every Q(s, a) = r + sign_discount * V(child) on the path, the values that are normalised;
-- an unvisited child's value term is 0 (pc2), the tree minimum after normalisation;
+- an unvisited child's value term is 0 (pc2), the tree minimum after normalisation, or with
+  `unvisited_value = "parent"` the normalised mean value of its parent (EfficientZero, LightZero),
+  which lets a search with a weak prior try siblings of a move that looks bad;
 - illegal actions are excluded at the root only; interior nodes consider every action.
 """
 
@@ -64,10 +66,12 @@ def puct_select_action(
     children_q: np.ndarray,
     children_prior: np.ndarray,
     node_visits: np.ndarray,
+    node_value_sum: np.ndarray,
     root_legal: np.ndarray,
     exploration_table: np.ndarray,
     q_shift: float,
     q_scale: float,
+    unvisited_parent: bool,
 ) -> int:
     """argmax_a of the pUCT score at `node` of tree b; ties to the lowest index.
 
@@ -76,6 +80,10 @@ def puct_select_action(
     """
     num_actions = children_visits.shape[2]
     exploration = exploration_table[node_visits[b, node]]
+    unvisited_q = 0.0
+    if unvisited_parent:
+        # Children's Q and the node's own mean value share the perspective of the node's mover.
+        unvisited_q = (node_value_sum[b, node] / node_visits[b, node] - q_shift) * q_scale
     at_root = node == 0
     best = -1
     best_score = -np.inf
@@ -86,7 +94,7 @@ def puct_select_action(
         if fallback < 0:
             fallback = a
         visits = children_visits[b, node, a]
-        q_bar = (children_q[b, node, a] - q_shift) * q_scale if visits > 0 else 0.0
+        q_bar = (children_q[b, node, a] - q_shift) * q_scale if visits > 0 else unvisited_q
         score = puct_score(q_bar, children_prior[b, node, a], np.float64(visits), exploration)
         if score > best_score:
             best_score = score
@@ -121,6 +129,7 @@ def puct_simulate(
     select_next: bool,
     sign_discount: float,
     exploration_table: np.ndarray,
+    unvisited_parent: bool,
 ) -> None:
     """Finish one simulation and start the next, tree by tree.
 
@@ -147,8 +156,9 @@ def puct_simulate(
             node = 0
             while True:
                 action = puct_select_action(
-                    b, node, children_visits, children_q, children_prior, node_visits, root_legal,
-                    exploration_table, q_shift, q_scale,
+                    b, node, children_visits, children_q, children_prior, node_visits,
+                    node_value_sum, root_legal, exploration_table, q_shift, q_scale,
+                    unvisited_parent,
                 )  # fmt: skip
                 child = children_index[b, node, action]
                 if child == NO_CHILD:
@@ -182,7 +192,10 @@ def puct_search(
     exploration_table = puct_exploration_table(
         config.num_simulations + 1, config.pb_c_init, config.pb_c_base
     )
-    params = (_sign_discount(discount, two_player), exploration_table)
+    params = (
+        _sign_discount(discount, two_player), exploration_table,
+        config.unvisited_value == "parent",
+    )  # fmt: skip
     with borrowed_tree(batch, config.num_simulations, num_actions, logprior=False) as tree:
         init_root(*tree_arrays(tree), prior, prior, value, legal, lo, hi, False)
         run_simulations(tree, recurrent_fn, config.num_simulations, puct_simulate, params)
