@@ -1,0 +1,164 @@
+"""The learner: K-step unrolled loss (FIDELITY 4.4-4.8), optimizer, schedule and training step.
+
+Loss per sample, with k = 0..K over the unroll:
+    l = sum_k s_k [l^p(pi_{t+k}, p^k) + l^v(z_{t+k}, v^k)] + sum_{k>=1} s_k l^r(u_{t+k}, r^k)
+where s_0 = 1 and s_k = 1/K for recurrent steps (pc1), the gradient into each hidden state is
+halved at the start of every dynamics step after the first (pc1 `scale_gradient`), and the batch
+is reduced by the mean weighted by importance weights (4.11). Weight decay is the optimizer's
+L2 term on all parameters: SGD's weight_decay=c is the gradient of c/2 * ||theta||^2, the same as
+pc1's c * tf.nn.l2_loss (4.5).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from muzero.config import TrainingConfig
+from muzero.networks import MuZeroNetwork
+from muzero.replay.buffer import Batch
+
+
+class NonFiniteLossError(RuntimeError):
+    """The loss became NaN or infinite; training stops instead of corrupting the checkpoint."""
+
+
+def scale_gradient(x: torch.Tensor, scale: float) -> torch.Tensor:
+    """Identity in the forward pass; multiplies the gradient by `scale` in the backward pass."""
+    return x * scale + x.detach() * (1.0 - scale)
+
+
+def policy_cross_entropy(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Cross-entropy [B] of policy logits [B, A] against target distributions [B, A]."""
+    return -(target * torch.log_softmax(logits, dim=-1)).sum(-1)
+
+
+@dataclass
+class LossOutput:
+    """The scalar loss to minimise and its parts (already reduced over the batch)."""
+
+    total: torch.Tensor
+    value: float
+    reward: float
+    policy: float
+    priority: np.ndarray  # [B] |v^0 - z_t|, for refreshing priorities
+
+
+def unrolled_loss(
+    network: MuZeroNetwork, batch: Batch, config: TrainingConfig, device: torch.device | str = "cpu"
+) -> LossOutput:
+    """The MuZero loss of one batch: initial inference at t, then K recurrent steps."""
+
+    def tensor(a: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(a, device=device)
+
+    observation = tensor(batch.observation)
+    actions = tensor(batch.actions)
+    z, u, pi = tensor(batch.target_value), tensor(batch.target_reward), tensor(batch.target_policy)
+    value_mask, policy_mask = tensor(batch.value_mask), tensor(batch.policy_mask)
+    weight = tensor(batch.weight)
+    num_unroll = actions.shape[1]
+
+    out = network.initial_inference(observation)
+    value_loss = network.value_head.loss(out.value_logits, z[:, 0]) * value_mask[:, 0]
+    policy_loss = policy_cross_entropy(out.policy_logits, pi[:, 0]) * policy_mask[:, 0]
+    reward_loss = torch.zeros_like(value_loss)  # no reward loss at k = 0 (FIDELITY 4.3)
+    priority = (out.value.detach() - z[:, 0]).abs().cpu().numpy()
+
+    hidden = out.hidden
+    step_scale = 1.0 / max(num_unroll, 1)
+    for k in range(1, num_unroll + 1):
+        if k > 1:
+            # Halve the gradient entering this dynamics step; step k-1's heads saw it unscaled.
+            hidden = scale_gradient(hidden, 0.5)
+        hidden, reward_logits = network.dynamics(hidden, actions[:, k - 1])
+        policy_logits, value_logits = network.prediction(hidden)
+        value_loss = value_loss + step_scale * value_mask[:, k] * network.value_head.loss(
+            value_logits, z[:, k]
+        )
+        reward_loss = reward_loss + step_scale * network.reward_head.loss(reward_logits, u[:, k])
+        policy_loss = policy_loss + step_scale * policy_mask[:, k] * policy_cross_entropy(
+            policy_logits, pi[:, k]
+        )
+
+    def reduce(per_sample: torch.Tensor) -> torch.Tensor:
+        return (per_sample * weight).mean()
+
+    v, r, p = reduce(value_loss), reduce(reward_loss), reduce(policy_loss)
+    total = (
+        config.value_loss_weight * v + config.reward_loss_weight * r + config.policy_loss_weight * p
+    )
+    return LossOutput(
+        total=total,
+        value=float(v.detach()),
+        reward=float(r.detach()),
+        policy=float(p.detach()),
+        priority=priority,
+    )
+
+
+def learning_rate(step: int, config: TrainingConfig) -> float:
+    """lr_init * decay^(step / decay_steps) (pc1), after an optional linear warm-up."""
+    lr = config.learning_rate * config.lr_decay_rate ** (step / config.lr_decay_steps)
+    if config.lr_warmup_steps > 0 and step < config.lr_warmup_steps:
+        lr *= (step + 1) / config.lr_warmup_steps
+    return lr
+
+
+def make_optimizer(network: MuZeroNetwork, config: TrainingConfig) -> torch.optim.Optimizer:
+    """SGD with momentum (the paper) or Adam, with L2 weight decay on all parameters."""
+    if config.optimizer == "sgd":
+        return torch.optim.SGD(
+            network.parameters(),
+            lr=config.learning_rate,
+            momentum=config.momentum,
+            weight_decay=config.weight_decay,
+            foreach=True,
+        )
+    # foreach: one batched update over all parameters instead of a Python loop over tensors.
+    return torch.optim.Adam(
+        network.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay,
+        foreach=True,
+    )  # fmt: skip
+
+
+class Learner:
+    """Owns the network's training state: optimizer, step counter, one `train_step` at a time."""
+
+    def __init__(self, network: MuZeroNetwork, config: TrainingConfig, device: str = "cpu"):
+        self.network = network
+        self.config = config
+        self.device = device
+        self.optimizer = make_optimizer(network, config)
+        self.step = 0
+
+    def train_step(self, batch: Batch) -> dict[str, float]:
+        """One gradient step on `batch`; returns the losses and the learning rate used."""
+        self.network.train()
+        lr = learning_rate(self.step, self.config)
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+        loss = unrolled_loss(self.network, batch, self.config, self.device)
+        if not math.isfinite(float(loss.total.detach())):
+            raise NonFiniteLossError(
+                f"non-finite loss at training step {self.step}: value {loss.value}, reward "
+                f"{loss.reward}, policy {loss.policy}; try a lower training.learning_rate or "
+                "set training.max_grad_norm"
+            )
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.total.backward()
+        if self.config.max_grad_norm > 0:
+            torch.nn.utils.clip_grad_norm_(self.network.parameters(), self.config.max_grad_norm)
+        self.optimizer.step()
+        self.step += 1
+        self.last_priority = loss.priority
+        return {
+            "loss": float(loss.total.detach()),
+            "value_loss": loss.value,
+            "reward_loss": loss.reward,
+            "policy_loss": loss.policy,
+            "lr": lr,
+        }

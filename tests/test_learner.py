@@ -1,0 +1,141 @@
+"""The unrolled loss: 1/K scaling, halved dynamics gradients, masks (FIDELITY 4.4-4.8, 8.5)."""
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from muzero.config import NetworkConfig, TrainingConfig
+from muzero.learner import Learner, NonFiniteLossError, scale_gradient, unrolled_loss
+from muzero.networks import MuZeroNetwork, ScalarHead
+from muzero.replay.buffer import Batch
+
+K = 5
+
+
+class LinearModel(nn.Module):
+    """A model whose gradients are easy to follow: s0 = a*o, s_k = s_{k-1} + b, v = c*s."""
+
+    def __init__(self):
+        super().__init__()
+        self.a = nn.Parameter(torch.tensor(1.0))
+        self.b = nn.Parameter(torch.tensor(0.1))
+        self.c = nn.Parameter(torch.tensor(0.5))
+        self.value_head = ScalarHead("scalar", 1, 0.001)
+        self.reward_head = ScalarHead("scalar", 1, 0.001)
+
+    def initial_inference(self, obs):
+        hidden = self.a * obs.float()
+        out = type("Out", (), {})()
+        out.hidden, out.value_logits = hidden, self.c * hidden
+        out.value = torch.tanh(out.value_logits[:, 0])
+        out.policy_logits = torch.zeros(obs.shape[0], 2)
+        return out
+
+    def dynamics(self, hidden, action):
+        nxt = hidden + self.b
+        return nxt, torch.zeros_like(nxt)
+
+    def prediction(self, hidden):
+        return torch.zeros(hidden.shape[0], 2), self.c * hidden
+
+
+def one_step_batch(k_active: int) -> Batch:
+    value_mask = np.zeros((1, K + 1), np.float32)
+    value_mask[0, k_active] = 1
+    policy = np.full((1, K + 1, 2), 0.5, np.float32)
+    return Batch(
+        observation=np.ones((1, 1), np.float32),
+        actions=np.zeros((1, K), np.int64),
+        target_value=np.ones((1, K + 1), np.float32),
+        target_reward=np.zeros((1, K + 1), np.float32),
+        target_policy=policy,
+        value_mask=value_mask,
+        policy_mask=np.zeros((1, K + 1), np.float32),
+        weight=np.ones(1, np.float32),
+        index=np.zeros(1, np.int64),
+    )
+
+
+def grads(model, loss):
+    model.zero_grad()
+    loss.backward()
+    return {n: float(p.grad) for n, p in model.named_parameters()}
+
+
+@pytest.mark.parametrize("k", range(K + 1))
+def test_gradient_scales(k):
+    config = TrainingConfig(num_unroll_steps=K, reward_loss_weight=0.0)
+    model = LinearModel()
+    got = grads(model, unrolled_loss(model, one_step_batch(k), config).total)
+    # The same loss term computed by hand without any gradient scaling.
+    ref = LinearModel()
+    s = ref.a * 1.0 + k * ref.b
+    plain = grads(ref, (torch.tanh(ref.c * s) - 1.0) ** 2)
+    step = 1.0 if k == 0 else 1.0 / K
+    # The head at step k reads the unscaled state: its parameter sees exactly the 1/K scale.
+    assert got["c"] == pytest.approx(step * plain["c"], rel=1e-5)
+    # Each dynamics step after the first halves the gradient into the state it receives.
+    halvings = max(k - 1, 0)
+    assert got["a"] == pytest.approx(step * 0.5**halvings * plain["a"], rel=1e-5)
+    # b enters once per step j = 1..k; the gradient through step j's b passes k - j halvings...
+    # ...except that the first step's input is not scaled, so step j sees max(k-j, 0) of them.
+    expected_b = sum(0.5 ** max(k - j, 0) for j in range(1, k + 1)) / max(k, 1) if k else 0.0
+    assert got["b"] == pytest.approx(step * expected_b * plain["b"], rel=1e-5)
+
+
+def test_scale_gradient_is_identity_forward():
+    x = torch.tensor([2.0], requires_grad=True)
+    y = scale_gradient(x, 0.25)
+    assert float(y.detach()) == 2.0
+    y.backward()
+    assert float(x.grad) == 0.25
+
+
+def real_batch(num_actions=9, batch=8):
+    rng = np.random.default_rng(0)
+    policy = np.eye(num_actions, dtype=np.float32)[rng.integers(0, num_actions, (batch, K + 1))]
+    return Batch(
+        observation=rng.integers(0, 2, (batch, 2, 3, 3)).astype(np.int8),
+        actions=rng.integers(0, num_actions, (batch, K)),
+        target_value=rng.choice([-1.0, 0.0, 1.0], (batch, K + 1)).astype(np.float32),
+        target_reward=rng.choice([0.0, 1.0], (batch, K + 1)).astype(np.float32),
+        target_policy=policy,
+        value_mask=np.ones((batch, K + 1), np.float32),
+        policy_mask=np.ones((batch, K + 1), np.float32),
+        weight=np.ones(batch, np.float32),
+        index=np.arange(batch),
+    )
+
+
+@pytest.mark.parametrize("backbone", ["mlp", "resnet"])
+@pytest.mark.parametrize("head", ["scalar", "categorical"])
+def test_learner_reduces_loss_on_a_fixed_batch(backbone, head):
+    torch.manual_seed(0)
+    network = MuZeroNetwork(
+        (2, 3, 3),
+        9,
+        NetworkConfig(backbone=backbone, value_head=head, reward_head=head, support_size=5),
+    )
+    learner = Learner(network, TrainingConfig(num_unroll_steps=K, learning_rate=0.01))
+    batch = real_batch()
+    first = learner.train_step(batch)["loss"]
+    for _ in range(30):
+        last = learner.train_step(batch)["loss"]
+    assert last < 0.7 * first
+    assert learner.step == 31
+
+
+def test_policy_mask_removes_policy_loss():
+    network = MuZeroNetwork((2, 3, 3), 9, NetworkConfig(backbone="mlp"))
+    batch = real_batch()
+    batch.policy_mask[:] = 0
+    assert unrolled_loss(network, batch, TrainingConfig(num_unroll_steps=K)).policy == 0.0
+
+
+def test_non_finite_loss_stops_with_a_clear_message():
+    network = MuZeroNetwork((2, 3, 3), 9, NetworkConfig(backbone="mlp"))
+    batch = real_batch()
+    batch.target_value[0, 0] = np.nan
+    with pytest.raises(NonFiniteLossError, match="non-finite loss at training step 0"):
+        Learner(network, TrainingConfig(num_unroll_steps=K)).train_step(batch)
