@@ -19,6 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from games.base import ArrayBoardGame, channels_first, line_table
+from games.symmetry import Symmetry, identity, mirror_columns
 
 ROWS = 6
 COLS = 7
@@ -55,6 +56,13 @@ class ConnectFour(ArrayBoardGame):
 
     def _reset_extra(self, mask: np.ndarray) -> None:
         self._heights[mask] = 0
+
+    def symmetries(self) -> list[Symmetry]:
+        """Identity and the left-right mirror (actions are columns)."""
+        return [
+            identity(self.rows * self.cols, self.num_actions),
+            mirror_columns(self.rows, self.cols),
+        ]
 
     def _legal_all(self) -> np.ndarray:
         return self._heights < ROWS

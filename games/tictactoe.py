@@ -27,6 +27,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from games.base import ArrayBoardGame, channels_first, line_table
+from games.symmetry import Symmetry, dihedral_cell_maps
 
 NUM_SQUARES = 9
 # Winning lines in square numbers; the game is symmetric under the transpose, so the same
@@ -54,6 +55,10 @@ class TicTacToe(ArrayBoardGame):
 
     def _legal_all(self) -> np.ndarray:
         return self._board[:, :NUM_SQUARES] == 0
+
+    def symmetries(self) -> list[Symmetry]:
+        """The 8 dihedral symmetries; action a is cell obs[:, a // 3, a % 3]: both maps agree."""
+        return [(m, m) for m in dihedral_cell_maps(3)]
 
     def _target_cells(self, idx: np.ndarray, act: np.ndarray) -> np.ndarray:
         return np.where(self._board[idx, act] == 0, act, -1)

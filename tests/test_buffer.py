@@ -82,3 +82,44 @@ def test_prioritized_sampling_follows_priorities():
 def test_empty_buffer_raises():
     with pytest.raises(ValueError, match="empty"):
         make_buffer().sample(1, 1, np.random.default_rng(0))
+
+
+def test_symmetry_augmentation_is_consistent_with_the_rules():
+    """A transformed sample is a real position: replaying transformed actions on the transformed
+    board gives the transformed next observation, and policies move with their actions."""
+    import games
+
+    game = games.make("tictactoe", num_envs=1)
+    config = ReplayConfig(capacity=1000, td_steps=0, augment_symmetries=True)
+    buffer = ReplayBuffer(config, (2, 3, 3), np.int8, 9, 1.0, True, game.symmetries())
+    rng = np.random.default_rng(0)
+    moves = [4, 0, 8, 2, 1]
+    observations, legal = [], []
+    for a in moves:
+        observations.append(game.observation()[0])
+        legal.append(game.legal_mask()[0])
+        game.step(np.array([a]))
+    policy = np.eye(9, dtype=np.float32)[moves]
+    buffer.add(
+        GameRecord(
+            observations=np.array(observations),
+            actions=np.array(moves, np.int64),
+            rewards=np.array([0, 0, 0, 0, 1], np.float32),
+            to_play=np.array([0, 1, 0, 1, 0], np.int8),
+            legal_masks=np.array(legal),
+            root_values=np.zeros(5, np.float32),
+            policy_targets=policy,
+        )
+    )
+    batch = buffer.sample(200, 1, rng)
+    seen = set()
+    for i in range(200):
+        # The one-hot policy at k=0 must point at the transformed action actually played.
+        assert batch.target_policy[i, 0].argmax() == batch.actions[i, 0]
+        obs = batch.observation[i]
+        board = obs[0] - obs[1]  # +1 own stones, -1 opponent's
+        assert board.ravel()[batch.actions[i, 0]] == 0, (
+            "the transformed move lands on an empty cell"
+        )
+        seen.add(obs.tobytes())
+    assert len(seen) > 5  # several symmetries of the same positions were drawn

@@ -33,31 +33,40 @@ class Batch:
 
 
 class _Growable:
-    """A numpy array with amortised appends and removal from the front."""
+    """A numpy array with amortised appends and removal from the front.
+
+    Removal only advances `start`; the live part is moved down once the dead prefix outgrows it,
+    so evicting a game costs O(1) amortised instead of a copy of the whole buffer.
+    """
 
     def __init__(self, tail_shape: tuple[int, ...], dtype: np.dtype):
         self.data = np.zeros((1024, *tail_shape), dtype=dtype)
-        self.size = 0
+        self.start = 0
+        self.end = 0
+
+    @property
+    def size(self) -> int:
+        return self.end - self.start
 
     def extend(self, values: np.ndarray) -> None:
         n = len(values)
-        if self.size + n > len(self.data):
-            grown = np.zeros(
-                (max(2 * len(self.data), self.size + n), *self.data.shape[1:]),
-                dtype=self.data.dtype,
+        if self.end + n > len(self.data):
+            live = self.data[self.start : self.end]
+            capacity = (
+                len(self.data) if self.size + n <= len(self.data) // 2 else 2 * len(self.data)
             )
-            grown[: self.size] = self.data[: self.size]
-            self.data = grown
-        self.data[self.size : self.size + n] = values
-        self.size += n
+            grown = np.zeros((max(capacity, self.size + n), *self.data.shape[1:]), self.data.dtype)
+            grown[: self.size] = live
+            self.data, self.start, self.end = grown, 0, self.size
+        self.data[self.end : self.end + n] = values
+        self.end += n
 
     def drop_front(self, n: int) -> None:
-        self.data[: self.size - n] = self.data[n : self.size]
-        self.size -= n
+        self.start += n
 
     @property
     def view(self) -> np.ndarray:
-        return self.data[: self.size]
+        return self.data[self.start : self.end]
 
 
 class ReplayBuffer:
@@ -71,8 +80,14 @@ class ReplayBuffer:
         num_actions: int,
         discount: float,
         two_player: bool,
+        symmetries: list[tuple[np.ndarray, np.ndarray]] | None = None,
     ):
         self.config = config
+        # Gather indices per symmetry: where each new cell / action comes from.
+        self._symmetries = [
+            (np.argsort(cell_map), np.asarray(action_map), np.argsort(action_map))
+            for cell_map, action_map in (symmetries or [])
+        ] if config.augment_symmetries else []  # fmt: skip
         self.num_actions = num_actions
         self.discount = ply_discount(discount, two_player)
         self._obs = _Growable(tuple(observation_shape), np.dtype(observation_dtype))
@@ -173,8 +188,11 @@ class ReplayBuffer:
         action_inside = inside[:, :-1]
         random_actions = rng.integers(0, self.num_actions, size=action_inside.shape)
         actions = np.where(action_inside, self._action.view[pos[:, :-1]], random_actions)
+        observation = self._obs.view[index]
+        if self._symmetries:
+            observation, actions, policy = self._augment(observation, actions, policy, rng)
         return Batch(
-            observation=self._obs.view[index],
+            observation=observation,
             actions=actions.astype(np.int64),
             target_value=value,
             target_reward=reward,
@@ -184,6 +202,26 @@ class ReplayBuffer:
             weight=weight,
             index=index.astype(np.int64),
         )
+
+    def _augment(
+        self,
+        observation: np.ndarray,
+        actions: np.ndarray,
+        policy: np.ndarray,
+        rng: np.random.Generator,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Apply one random symmetry per sample to observations [B, C, H, W], actions [B, K] and
+        policies [B, K+1, A]."""
+        batch = observation.shape[0]
+        flat = observation.reshape(batch, observation.shape[1], -1)
+        out_obs, out_actions, out_policy = flat.copy(), actions.copy(), policy.copy()
+        which = rng.integers(len(self._symmetries), size=batch)
+        for g, (cell_source, action_map, action_source) in enumerate(self._symmetries):
+            rows = np.flatnonzero(which == g)
+            out_obs[rows] = flat[rows][:, :, cell_source]
+            out_actions[rows] = action_map[actions[rows]]
+            out_policy[rows] = policy[rows][:, :, action_source]
+        return out_obs.reshape(observation.shape), out_actions, out_policy
 
     def update_priorities(self, index: np.ndarray, priority: np.ndarray) -> None:
         """Replace the priorities of positions `index` [B] (e.g. with |v_pred - z| after a step)."""
