@@ -141,11 +141,11 @@ class TrainingConfig:
 
 @dataclass(frozen=True)
 class EvaluationConfig:
-    """Periodic evaluation during training."""
+    """Periodic evaluation of two-player games during training, both seats, greedy search."""
 
-    opponent: str = "random"
-    games: int = field(default=20, metadata=_range(0))
-    interval_steps: int = field(default=500, metadata=_range(1))
+    opponent: str = "random"  # random, perfect (tictactoe), alphabeta:DEPTH, mcts:SIMS
+    games: int = field(default=0, metadata=_range(0))  # per seat; 0: no evaluation
+    interval_steps: int = field(default=1000, metadata=_range(1))
     num_simulations: int = field(default=0, metadata=_range(0))  # 0: the search config's
 
 

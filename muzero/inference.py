@@ -1,0 +1,94 @@
+"""The bridge from a torch MuZeroNetwork to the numpy search: batched root and recurrent calls.
+
+The search addresses nodes by (root b, node id); this adapter keeps the hidden state of every
+node in one preallocated tensor [B, S+1, *latent] so each simulation is one batched g+f call.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from muzero.config import SearchConfig
+from muzero.networks import MuZeroNetwork
+from muzero.search import RecurrentInference, RootInference, SearchResult, search
+
+
+class NetworkSearch:
+    """Runs the configured tree search with a network as the model, over B roots at once."""
+
+    def __init__(
+        self,
+        network: MuZeroNetwork,
+        config: SearchConfig,
+        discount: float,
+        two_player: bool,
+        device: str = "cpu",
+    ):
+        self.network = network
+        self.config = config
+        self.discount = discount
+        self.two_player = two_player
+        self.device = device
+        self._hidden: torch.Tensor | None = None
+
+    def _recurrent(
+        self, parent: np.ndarray, action: np.ndarray, new_node: int
+    ) -> RecurrentInference:
+        assert self._hidden is not None
+        rows = torch.arange(len(parent), device=self.device)
+        parent_hidden = self._hidden[rows, torch.as_tensor(parent, device=self.device)]
+        out = self.network.recurrent_inference(
+            parent_hidden, torch.as_tensor(action, device=self.device)
+        )
+        self._hidden[:, new_node] = out.hidden
+        return RecurrentInference(
+            reward=out.reward.float().cpu().numpy(),
+            value=out.value.float().cpu().numpy(),
+            prior_logits=out.policy_logits.float().cpu().numpy(),
+        )
+
+    @torch.inference_mode()
+    def root_inference(self, observation: np.ndarray) -> tuple[RootInference, torch.Tensor]:
+        """h+f on observations [B, *obs_shape]: the root outputs and hidden states [B, *latent]."""
+        self.network.eval()
+        out = self.network.initial_inference(torch.as_tensor(observation, device=self.device))
+        root = RootInference(
+            value=out.value.float().cpu().numpy(),
+            prior_logits=out.policy_logits.float().cpu().numpy(),
+        )
+        return root, out.hidden
+
+    @torch.inference_mode()
+    def run(
+        self,
+        observation: np.ndarray,
+        legal_mask: np.ndarray,
+        rng: np.random.Generator,
+        temperature: float | np.ndarray = 1.0,
+        add_noise: bool = True,
+        num_simulations: int | None = None,
+    ) -> SearchResult:
+        """Search from observations [B, *obs_shape] with legal actions [B, A]."""
+        config = self.config
+        if num_simulations is not None and num_simulations != config.num_simulations:
+            from dataclasses import replace
+
+            config = replace(config, num_simulations=num_simulations)
+        root, hidden = self.root_inference(observation)
+        batch = hidden.shape[0]
+        shape = (batch, config.num_simulations + 1, *hidden.shape[1:])
+        if self._hidden is None or self._hidden.shape != shape:
+            self._hidden = torch.empty(shape, dtype=hidden.dtype, device=self.device)
+        self._hidden[:, 0] = hidden
+        return search(
+            root,
+            self._recurrent,
+            np.asarray(legal_mask, bool),
+            config,
+            discount=self.discount,
+            two_player=self.two_player,
+            rng=rng,
+            temperature=temperature,
+            add_noise=add_noise,
+        )

@@ -1,0 +1,117 @@
+"""End-to-end tic-tac-toe runs: sync training lowers the loss, resume continues, clear errors."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from muzero.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint
+from muzero.cli import main
+from muzero.config import load_config
+from muzero.replay.store import load_directory
+from muzero.train import run_training
+
+CONFIG = Path(__file__).parent.parent / "configs" / "tictactoe.toml"
+SMALL = [
+    "search.num_simulations=4",
+    "selfplay.games_per_actor=16",
+    "training.batch_size=32",
+    "training.min_replay_positions=50",
+    "training.checkpoint_interval=20",
+    "training.log_interval_seconds=0",
+    "training.train_ratio=0.2",
+]
+
+
+def small_config(*extra: str):
+    return load_config(CONFIG, [*SMALL, *extra])
+
+
+def read_metrics(run_dir: Path) -> list[dict]:
+    lines = (run_dir / "metrics.jsonl").read_text().splitlines()
+    return [json.loads(line) for line in lines]
+
+
+def test_sync_run_lowers_the_loss_and_writes_everything(tmp_path):
+    run_dir = tmp_path / "run"
+    session = run_training(small_config("training.training_steps=150"), run_dir, sync=True)
+    assert session.learner.step == 150
+    losses = [m["loss"] for m in read_metrics(run_dir) if "loss" in m]
+    assert sum(losses[-10:]) / 10 < 0.8 * sum(losses[:10]) / 10
+    assert load_checkpoint(latest_checkpoint(run_dir / "checkpoints"))["step"] == 150
+    records, warnings = load_directory(run_dir / "replay")
+    assert not warnings and len(records) == session.games_seen > 0
+    assert load_config(run_dir / "config.toml") == session.config
+
+
+def test_sync_run_is_reproducible(tmp_path):
+    config = small_config("training.training_steps=30")
+    a = run_training(config, tmp_path / "a", sync=True)
+    b = run_training(config, tmp_path / "b", sync=True)
+    for p, q in zip(a.network.parameters(), b.network.parameters(), strict=True):
+        assert torch.equal(p, q)
+
+
+def test_resume_continues_step_count_optimizer_and_replay(tmp_path):
+    run_dir = tmp_path / "run"
+    first = run_training(small_config("training.training_steps=40"), run_dir, sync=True)
+    games_before = first.games_seen
+    resumed = run_training(None, sync=True, resume=run_dir,
+                           overrides=["training.training_steps=80"])
+    assert resumed.learner.step == 80
+    assert resumed.games_seen > games_before
+    payload = load_checkpoint(latest_checkpoint(run_dir / "checkpoints"))
+    assert payload["step"] == 80 and payload["optimizer"]["state"]
+
+
+def test_existing_run_dir_is_not_overwritten(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    run_training(small_config("training.training_steps=1"), run_dir, sync=True)
+    code = main(["train", str(CONFIG), "--run-dir", str(run_dir), "--sync"])
+    assert code == 2
+    assert "already holds a run; use --resume" in capsys.readouterr().err
+
+
+def test_cli_reports_bad_config_in_one_line(tmp_path, capsys):
+    code = main(["train", str(CONFIG), "--run-dir", str(tmp_path / "r"),
+                 "--set", "search.num_simulatons=3"])
+    err = capsys.readouterr().err
+    assert code == 2 and "did you mean 'search.num_simulations'" in err
+    assert "Traceback" not in err
+
+
+def test_damaged_checkpoint_is_named(tmp_path):
+    bad = tmp_path / "checkpoint-00000001.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="checkpoint-00000001.pt: not a readable checkpoint"):
+        load_checkpoint(bad)
+
+
+def test_async_run_with_an_actor_process_and_clean_interrupt(tmp_path):
+    """The default mode: actor processes meet the learner in the run directory; SIGINT stops."""
+    run_dir = tmp_path / "run"
+    command = [sys.executable, "-m", "muzero.cli", "train", str(CONFIG), "--run-dir", str(run_dir)]
+    for item in [*SMALL, "selfplay.num_actors=1", "training.training_steps=100000"]:
+        command += ["--set", item]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                               env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        checkpoint = latest_checkpoint(run_dir / "checkpoints")
+        if checkpoint is not None and load_checkpoint(checkpoint)["step"] >= 40:
+            break
+        time.sleep(0.5)
+    process.send_signal(signal.SIGINT)
+    output = process.communicate(timeout=60)[0].decode()
+    assert process.returncode == 0, output
+    final = load_checkpoint(latest_checkpoint(run_dir / "checkpoints"))
+    assert final["step"] >= 40
+    assert not list((run_dir / "replay").glob("*.tmp")), "actors closed their segments"
+    records, warnings = load_directory(run_dir / "replay")
+    assert records and not warnings
