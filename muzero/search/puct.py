@@ -66,24 +66,20 @@ def puct_select_action(
     children_q: np.ndarray,
     children_prior: np.ndarray,
     node_visits: np.ndarray,
-    node_value_sum: np.ndarray,
     root_legal: np.ndarray,
     exploration_table: np.ndarray,
     q_shift: float,
     q_scale: float,
-    unvisited_parent: bool,
+    unvisited_q: float,
 ) -> int:
     """argmax_a of the pUCT score at `node` of tree b; ties to the lowest index.
 
     `exploration_table` is `puct_exploration_table`; (q_shift, q_scale) is the tree's
-    `minmax_affine`, fixed for the whole descent.
+    `minmax_affine`, fixed for the whole descent; `unvisited_q` is the normalised value term of
+    unvisited children (0, or the node's own normalised mean value).
     """
     num_actions = children_visits.shape[2]
     exploration = exploration_table[node_visits[b, node]]
-    unvisited_q = 0.0
-    if unvisited_parent:
-        # Children's Q and the node's own mean value share the perspective of the node's mover.
-        unvisited_q = (node_value_sum[b, node] / node_visits[b, node] - q_shift) * q_scale
     at_root = node == 0
     best = -1
     best_score = -np.inf
@@ -155,10 +151,14 @@ def puct_simulate(
             q_shift, q_scale = minmax_affine(minmax[b, 0], minmax[b, 1])
             node = 0
             while True:
+                unvisited_q = 0.0
+                if unvisited_parent:
+                    # A node's mean value and its children's Q share the perspective of its mover.
+                    mean = node_value_sum[b, node] / node_visits[b, node]
+                    unvisited_q = (mean - q_shift) * q_scale
                 action = puct_select_action(
-                    b, node, children_visits, children_q, children_prior, node_visits,
-                    node_value_sum, root_legal, exploration_table, q_shift, q_scale,
-                    unvisited_parent,
+                    b, node, children_visits, children_q, children_prior, node_visits, root_legal,
+                    exploration_table, q_shift, q_scale, unvisited_q,
                 )  # fmt: skip
                 child = children_index[b, node, action]
                 if child == NO_CHILD:
