@@ -1,0 +1,113 @@
+"""Tic-tac-toe from scratch to perfect play: wall time until no losses against a perfect player.
+
+Trains with `muzero train CONFIG` (the README's command, asynchronous by default) in a fresh run
+directory for at most `--max-seconds`, then scores every checkpoint it wrote. A checkpoint's time
+is its file's modification time minus the training start, so evaluation does not steal CPU from
+training. Each checkpoint, acting greedily with its search, plays 100 games as first and 100 as
+second player against the perfect minimax player (uniform among optimal moves); the first one
+with no loss gives `seconds_to_perfect`.
+
+Usage: python scripts/bench_tictactoe.py [--config configs/tictactoe.toml] [--max-seconds 300]
+           [--sync] [--set KEY=VALUE ...]
+The last line of output is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import games
+from games.opponents import PerfectTicTacToe, RandomOpponent
+from muzero.checkpoint import load_checkpoint
+from muzero.config import load_config
+from muzero.evaluate import play_against, tictactoe_optimal_move_rate
+from muzero.inference import NetworkSearch
+from muzero.networks import MuZeroNetwork
+from muzero.runtime import configure_torch
+
+
+def score_checkpoint(path: Path, config, games_per_seat: int, seed: int) -> dict:
+    """Perfect-player and random-player results and the optimal-move rate of one checkpoint."""
+    payload = load_checkpoint(path)
+    probe = games.make("tictactoe", num_envs=1)
+    network = MuZeroNetwork(probe.observation_shape, probe.num_actions, config.network)
+    network.load_state_dict(payload["model"])
+    search = NetworkSearch(network, config.search, config.game.discount, two_player=True)
+    rng = np.random.default_rng(seed)
+    game = games.make("tictactoe", num_envs=games_per_seat, seed=seed)
+    out = {"step": int(payload["step"])}
+    for name, opponent in (("perfect", PerfectTicTacToe(seed)), ("random", RandomOpponent(seed))):
+        for seat, label in ((0, "first"), (1, "second")):
+            r = play_against(search, game, opponent, seat, rng)
+            out[f"{name}_{label}"] = [r.wins, r.draws, r.losses]
+    out["optimal_move_rate"] = tictactoe_optimal_move_rate(search, rng)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", default="configs/tictactoe.toml")
+    parser.add_argument("--max-seconds", type=float, default=300.0)
+    parser.add_argument("--games", type=int, default=100, help="games per seat")
+    parser.add_argument("--sync", action="store_true")
+    parser.add_argument("--run-dir", type=Path, default=None)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    args = parser.parse_args()
+    configure_torch()
+    run_dir = args.run_dir or Path(tempfile.mkdtemp(prefix="bench-ttt-")) / "run"
+    command = [sys.executable, "-m", "muzero.cli", "train", args.config, "--run-dir", str(run_dir)]
+    command += ["--sync"] if args.sync else []
+    for item in args.set:
+        command += ["--set", item]
+    print("running:", " ".join(command), file=sys.stderr)
+    start = time.time()
+    process = subprocess.Popen(command)
+    try:
+        process.wait(timeout=args.max_seconds)
+    except subprocess.TimeoutExpired:
+        (run_dir / "STOP").touch()  # the run's own clean stop: final checkpoint, files closed
+        process.wait(timeout=120)
+    train_seconds = time.time() - start
+    config = load_config(run_dir / "config.toml")
+    checkpoints = sorted((run_dir / "checkpoints").glob("checkpoint-*.pt"))
+    seconds_to_perfect = None
+    rows, perfect_row = [], None
+    for path in checkpoints:
+        row = score_checkpoint(path, config, args.games, seed=config.seed)
+        row["seconds"] = round(os.path.getmtime(path) - start, 1)
+        rows.append(row)
+        print(json.dumps(row), file=sys.stderr)
+        if perfect_row is None and row["perfect_first"][2] == 0 and row["perfect_second"][2] == 0:
+            perfect_row, seconds_to_perfect = row, row["seconds"]
+    final = rows[-1] if rows else {}
+    best = perfect_row or final
+    result = {
+        "config": config.name,
+        "mode": "sync" if args.sync else "async",
+        "train_seconds": round(train_seconds, 1),
+        "seconds_to_perfect": seconds_to_perfect,
+        "step_at_perfect": perfect_row["step"] if perfect_row else None,
+        "optimal_move_rate": best.get("optimal_move_rate"),
+        "wins_vs_random_first": best.get("random_first", [None])[0],
+        "wins_vs_random_second": best.get("random_second", [None])[0],
+        "final_step": final.get("step"),
+        "final_perfect_losses": (final["perfect_first"][2] + final["perfect_second"][2])
+        if final
+        else None,
+        "final_optimal_move_rate": final.get("optimal_move_rate"),
+        "run_dir": str(run_dir),
+    }
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
