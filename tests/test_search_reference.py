@@ -302,7 +302,13 @@ def test_puct_matches_reference(
         )  # fmt: skip
         for b in range(batch):
             expected = reference_puct(
-                model, b, legal[b].tolist(), num_simulations, discount, two_player, known_bounds,
+                model,
+                b,
+                legal[b].tolist(),
+                num_simulations,
+                discount,
+                two_player,
+                known_bounds,
                 unvisited_parent=unvisited == "parent",
             )
             assert result.visit_counts[b].tolist() == expected, (seed, b)

@@ -62,8 +62,9 @@ def test_resume_continues_step_count_optimizer_and_replay(tmp_path):
     run_dir = tmp_path / "run"
     first = run_training(small_config("training.training_steps=40"), run_dir, sync=True)
     games_before = first.games_seen
-    resumed = run_training(None, sync=True, resume=run_dir,
-                           overrides=["training.training_steps=80"])
+    resumed = run_training(
+        None, sync=True, resume=run_dir, overrides=["training.training_steps=80"]
+    )
     assert resumed.learner.step == 80
     assert resumed.games_seen > games_before
     payload = load_checkpoint(latest_checkpoint(run_dir / "checkpoints"))
@@ -79,8 +80,9 @@ def test_existing_run_dir_is_not_overwritten(tmp_path, capsys):
 
 
 def test_cli_reports_bad_config_in_one_line(tmp_path, capsys):
-    code = main(["train", str(CONFIG), "--run-dir", str(tmp_path / "r"),
-                 "--set", "search.num_simulatons=3"])
+    code = main(
+        ["train", str(CONFIG), "--run-dir", str(tmp_path / "r"), "--set", "search.num_simulatons=3"]
+    )
     err = capsys.readouterr().err
     assert code == 2 and "did you mean 'search.num_simulations'" in err
     assert "Traceback" not in err
@@ -99,8 +101,12 @@ def test_async_run_with_an_actor_process_and_clean_interrupt(tmp_path):
     command = [sys.executable, "-m", "muzero.cli", "train", str(CONFIG), "--run-dir", str(run_dir)]
     for item in [*SMALL, "selfplay.num_actors=1", "training.training_steps=100000"]:
         command += ["--set", item]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                               env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    process = subprocess.Popen(
+        command,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     deadline = time.time() + 120
     while time.time() < deadline:
         checkpoint = latest_checkpoint(run_dir / "checkpoints")
