@@ -6,6 +6,8 @@ node in one preallocated tensor [B, S+1, *latent] so each simulation is one batc
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import torch
 
@@ -72,8 +74,6 @@ class NetworkSearch:
         """Search from observations [B, *obs_shape] with legal actions [B, A]."""
         config = self.config
         if num_simulations is not None and num_simulations != config.num_simulations:
-            from dataclasses import replace
-
             config = replace(config, num_simulations=num_simulations)
         root, hidden = self.root_inference(observation)
         batch = hidden.shape[0]

@@ -190,7 +190,8 @@ class Progress:
         return rates
 
 
-def _make_buffer(config: RunConfig, probe: games.VectorGame) -> ReplayBuffer:
+def make_buffer(config: RunConfig, probe: games.VectorGame) -> ReplayBuffer:
+    """An empty replay buffer shaped for the game, with its symmetries when it declares any."""
     symmetries = probe.symmetries() if hasattr(probe, "symmetries") else None
     return ReplayBuffer(
         config.replay,
@@ -239,7 +240,7 @@ class TrainingSession:
         torch.manual_seed(config.seed)
         self.network, self.probe = build_network(config)
         self.learner = Learner(self.network, config.training, config.device)
-        self.buffer = _make_buffer(config, self.probe)
+        self.buffer = make_buffer(config, self.probe)
         self.rng = np.random.default_rng(config.seed)
         self.metrics = MetricsLog(paths)
         self.progress = Progress(

@@ -16,10 +16,9 @@ import numpy as np
 import games
 from muzero.config import load_config
 from muzero.learner import Learner
-from muzero.networks import MuZeroNetwork
-from muzero.replay.buffer import ReplayBuffer
 from muzero.replay.records import GameRecord
 from muzero.runtime import configure_torch
+from muzero.train import build_network, make_buffer
 
 
 def random_games(game_name: str, num_games: int, seed: int) -> list[GameRecord]:
@@ -63,17 +62,9 @@ def main() -> None:
     args = parser.parse_args()
     configure_torch()
     config = load_config(args.config, args.set)
-    probe = games.make(config.game.name, num_envs=1)
-    network = MuZeroNetwork(probe.observation_shape, probe.num_actions, config.network)
+    network, probe = build_network(config)
     learner = Learner(network, config.training)
-    buffer = ReplayBuffer(
-        config.replay,
-        probe.observation_shape,
-        probe.observation_dtype,
-        probe.num_actions,
-        config.game.discount,
-        probe.num_players == 2,
-    )
+    buffer = make_buffer(config, probe)
     for record in random_games(config.game.name, 500, seed=0):
         buffer.add(record)
     rng = np.random.default_rng(0)
