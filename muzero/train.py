@@ -22,7 +22,7 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
@@ -381,29 +381,29 @@ def _stop_requested(paths: RunPaths) -> bool:
     return paths.stop_file.exists()
 
 
-def train_sync(config: RunConfig, paths: RunPaths, resume: bool = False) -> TrainingSession:
-    """Self-play and training in turns in one process; reproducible from `config.seed`."""
-    configure_torch()
-    session = TrainingSession(config, paths, resume)
-    two_player = session.probe.num_players == 2
-    game = games.make(
-        config.game.name, num_envs=config.selfplay.games_per_actor, seed=config.seed + 1
-    )
-    search = NetworkSearch(
-        session.network, config.search, config.game.discount, two_player, config.device
-    )
-    actor = SelfPlayActor(
-        game,
-        search,
-        config,
-        np.random.default_rng(config.seed + 2),
-        name=f"sync{session.learner.step}",
-    )
+def _start_actor(
+    config: RunConfig, network: MuZeroNetwork, paths: RunPaths, seed: int, name: str
+) -> tuple[SelfPlayActor, GameWriter]:
+    """A self-play actor over `network` and the segment writer it sends its games to."""
+    two_player = games.make(config.game.name, num_envs=1).num_players == 2
+    game = games.make(config.game.name, num_envs=config.selfplay.games_per_actor, seed=seed)
+    search = NetworkSearch(network, config.search, config.game.discount, two_player, config.device)
+    actor = SelfPlayActor(game, search, config, np.random.default_rng(seed), name=name)
     writer = GameWriter(
         paths.replay,
         actor.name,
         _store_metadata(config),
         games_per_segment=config.selfplay.games_per_segment,
+    )
+    return actor, writer
+
+
+def train_sync(config: RunConfig, paths: RunPaths, resume: bool = False) -> TrainingSession:
+    """Self-play and training in turns in one process; reproducible from `config.seed`."""
+    configure_torch()
+    session = TrainingSession(config, paths, resume)
+    actor, writer = _start_actor(
+        config, session.network, paths, config.seed + 1, name=f"sync{session.learner.step}"
     )
     free_running = config.training.train_ratio <= 0
     trained_since_move = 0
@@ -436,26 +436,15 @@ def train_sync(config: RunConfig, paths: RunPaths, resume: bool = False) -> Trai
 _RATIO_SLACK_STEPS = 100
 
 
-def actor_main(run_dir: str, index: int, num_actors: int, stop: mp.Event) -> None:
+def actor_main(run_dir: str, index: int, stop: mp.Event) -> None:
     """An actor process: play games with the newest checkpoint and write them to the store."""
     configure_torch()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the learner decides when to stop
     paths = RunPaths(Path(run_dir))
     config = load_config(paths.config)
-    network, probe = build_network(config)
-    two_player = probe.num_players == 2
+    network, _ = build_network(config)
     seed = config.seed + 1000 * (index + 1) + int(time.time()) % 1000
-    game = games.make(config.game.name, num_envs=config.selfplay.games_per_actor, seed=seed)
-    search = NetworkSearch(network, config.search, config.game.discount, two_player)
-    actor = SelfPlayActor(
-        game, search, config, np.random.default_rng(seed), name=f"actor{index}-{os.getpid()}"
-    )
-    writer = GameWriter(
-        paths.replay,
-        actor.name,
-        _store_metadata(config),
-        games_per_segment=config.selfplay.games_per_segment,
-    )
+    actor, writer = _start_actor(config, network, paths, seed, name=f"actor{index}-{os.getpid()}")
     loaded: Path | None = None
     last_poll = last_status = 0.0
     waiting = False
@@ -509,7 +498,7 @@ def train_async(config: RunConfig, paths: RunPaths, resume: bool = False) -> Tra
     ctx = mp.get_context("spawn")
     stop = ctx.Event()
     actors = [
-        ctx.Process(target=actor_main, args=(str(paths.root), i, num_actors, stop), daemon=True)
+        ctx.Process(target=actor_main, args=(str(paths.root), i, stop), daemon=True)
         for i in range(num_actors)
     ]
     for p in actors:
@@ -563,9 +552,3 @@ def run_training(
     if sync:
         return train_sync(config, paths, resume=resume is not None)
     return train_async(config, paths, resume=resume is not None)
-
-
-def with_overrides(config: RunConfig, **sections) -> RunConfig:
-    """A copy of `config` with fields replaced per section: with_overrides(c, training={...})."""
-    changes = {name: replace(getattr(config, name), **values) for name, values in sections.items()}
-    return replace(config, **changes)

@@ -29,26 +29,25 @@ import games
 from games.opponents import PerfectTicTacToe, RandomOpponent
 from muzero.checkpoint import load_checkpoint
 from muzero.config import load_config
-from muzero.evaluate import play_against, tictactoe_optimal_move_rate
+from muzero.evaluate import evaluate_both_seats, tictactoe_optimal_move_rate
 from muzero.inference import NetworkSearch
-from muzero.networks import MuZeroNetwork
 from muzero.runtime import configure_torch
+from muzero.train import build_network
 
 
 def score_checkpoint(path: Path, config, games_per_seat: int, seed: int) -> dict:
     """Perfect-player and random-player results and the optimal-move rate of one checkpoint."""
     payload = load_checkpoint(path)
-    probe = games.make("tictactoe", num_envs=1)
-    network = MuZeroNetwork(probe.observation_shape, probe.num_actions, config.network)
+    network, _ = build_network(config)
     network.load_state_dict(payload["model"])
     search = NetworkSearch(network, config.search, config.game.discount, two_player=True)
     rng = np.random.default_rng(seed)
     game = games.make("tictactoe", num_envs=games_per_seat, seed=seed)
     out = {"step": int(payload["step"])}
     for name, opponent in (("perfect", PerfectTicTacToe(seed)), ("random", RandomOpponent(seed))):
-        for seat, label in ((0, "first"), (1, "second")):
-            r = play_against(search, game, opponent, seat, rng)
-            out[f"{name}_{label}"] = [r.wins, r.draws, r.losses]
+        r = evaluate_both_seats(search, game, opponent, rng)
+        for seat in ("first", "second"):
+            out[f"{name}_{seat}"] = [r[f"{seat}_wins"], r[f"{seat}_draws"], r[f"{seat}_losses"]]
     out["optimal_move_rate"] = tictactoe_optimal_move_rate(search, rng)
     return out
 
