@@ -8,9 +8,18 @@ from __future__ import annotations
 
 from typing import Any
 
-from games.base import BoardVectorGame, VectorGame, unknown_name_error
+from games.base import BoardVectorGame, ObservationEncoder, VectorGame, unknown_name_error
 
-__all__ = ["BACKENDS", "GAMES", "BoardVectorGame", "VectorGame", "make"]
+__all__ = [
+    "BACKENDS",
+    "GAMES",
+    "BoardVectorGame",
+    "ObservationEncoder",
+    "VectorGame",
+    "make",
+    "num_players",
+    "observation_encoder",
+]
 
 # name -> backends it has; the first is what "auto" picks.
 GAMES: dict[str, tuple[str, ...]] = {
@@ -48,3 +57,23 @@ def make(
     from games.pettingzoo_board import PettingZooBoardGame
 
     return PettingZooBoardGame(name, num_envs, seed=seed, **env_kwargs)
+
+
+def num_players(name: str) -> int:
+    """How many players `name` has (2 for the board games, 1 for single-agent envs)."""
+    if name in GAMES:
+        return 2
+    return make(name, num_envs=1).num_players
+
+
+def observation_encoder(name: str, observation_shape: tuple[int, ...]) -> ObservationEncoder:
+    """The encoder from `name`'s environment observations to network inputs of that shape."""
+    if name not in GAMES:
+        raise unknown_name_error("game", name, GAMES)
+    if name == "tictactoe":
+        from games.tictactoe import encode_observation
+    elif name == "connect_four":
+        from games.connect_four import encode_observation
+    else:
+        from games.pettingzoo_board import encode_observation
+    return ObservationEncoder(observation_shape, encode_observation, name)

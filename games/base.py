@@ -16,7 +16,7 @@ Conventions that every `VectorGame` follows:
 from __future__ import annotations
 
 import difflib
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -70,6 +70,49 @@ class BoardVectorGame(VectorGame, Protocol):
     def is_over(self) -> np.ndarray:
         """Return [B] bool: True where the game has ended and waits for a reset."""
         ...
+
+
+class ObservationEncoder:
+    """Turns one raw environment observation into the network's input for one game.
+
+    The base class is stateless: it accepts an already encoded observation as is and passes a raw
+    one through `encode_fn`. Games whose input needs history (frame stacks) subclass it and keep
+    that history until `reset()`.
+    """
+
+    def __init__(
+        self,
+        observation_shape: tuple[int, ...],
+        encode_fn: Callable[[np.ndarray], np.ndarray] | None = None,
+        game: str = "",
+    ) -> None:
+        """Encode raw observations with `encode_fn` into `observation_shape`."""
+        self.observation_shape = tuple(observation_shape)
+        self.encode_fn = encode_fn
+        self.game = game
+
+    def reset(self) -> None:
+        """Forget any history: a new episode starts."""
+
+    def record_action(self, action: int) -> None:
+        """Note the action played after the last observation (for games that stack actions)."""
+
+    def encode(self, raw: np.ndarray) -> np.ndarray:
+        """Return the network input [*observation_shape] for one raw or encoded observation."""
+        raw = np.asarray(raw)
+        if raw.shape == self.observation_shape:
+            return raw
+        if self.encode_fn is not None:
+            try:
+                out = np.asarray(self.encode_fn(raw))
+            except ValueError:
+                out = None
+            if out is not None and out.shape == self.observation_shape:
+                return out
+        raise ValueError(
+            f"{self.game or 'game'}: an observation of shape {raw.shape} is neither the "
+            f"environment's nor the network's {self.observation_shape}"
+        )
 
 
 def reset_mask(mask: np.ndarray | None, num_envs: int) -> np.ndarray:

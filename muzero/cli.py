@@ -1,4 +1,4 @@
-"""The `muzero` command line: `muzero train CONFIG [options]`."""
+"""The `muzero` command line: train, evaluate, league and play."""
 
 from __future__ import annotations
 
@@ -26,6 +26,119 @@ def _train(args: argparse.Namespace) -> int:
     config = load_config(args.config, overrides)
     run_training(config, run_dir=args.run_dir, sync=args.sync)
     return 0
+
+
+def _is_checkpoint(spec: str) -> bool:
+    return spec.endswith(".pt") or Path(spec).exists()
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    import json
+
+    import games
+    from muzero.agent import load_agent
+    from muzero.evaluate import OpponentPlayer, SearchPlayer, evaluate_seats
+    from muzero.runtime import configure_torch
+
+    configure_torch()
+    agent = load_agent(args.checkpoint, seed=args.seed)
+    if games.num_players(agent.game) == 1:
+        return _evaluate_episodes(agent, args)
+    me = SearchPlayer(agent.search, agent.name, args.num_simulations)
+    if _is_checkpoint(args.opponent):
+        other = load_agent(args.opponent, game=agent.game, seed=args.seed)
+        name = other.name if other.name != agent.name else f"{args.opponent} (opponent)"
+        opponent = SearchPlayer(other.search, name, args.opponent_simulations)
+    else:
+        try:
+            opponent = OpponentPlayer(args.opponent, agent.game)
+        except ValueError as e:
+            raise ConfigError(f"--opponent: {e}") from None
+    result = evaluate_seats(me, opponent, agent.game, args.games, args.seed)
+    if args.json:
+        print(json.dumps({"checkpoint": agent.path, "step": agent.step, **result.as_dict()}))
+    else:
+        print(f"{agent.path} (step {agent.step}), {args.games} games per seat, seed {args.seed}")
+        print(result.table())
+    return 0
+
+
+def _evaluate_episodes(agent, args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+
+    from muzero.evaluate import evaluate_agent_episodes
+    from muzero.stats import return_summary
+
+    returns = evaluate_agent_episodes(
+        agent, args.episodes, args.seed, args.num_simulations, raw_policy=args.raw_policy
+    )
+    summary = return_summary(returns, np.random.default_rng(args.seed))
+    mode = "raw policy (no search)" if args.raw_policy else "search"
+    if args.json:
+        print(json.dumps({"checkpoint": agent.path, "step": agent.step, "mode": mode, **summary}))
+    else:
+        print(f"{agent.path} (step {agent.step}), {mode}, {summary['episodes']} episodes")
+        print(
+            f"return: mean {summary['mean']:.2f} [95% bootstrap {summary['ci95_low']:.2f}, "
+            f"{summary['ci95_high']:.2f}], median {summary['median']:.2f}, "
+            f"std {summary['std']:.2f}, min {summary['min']:.2f}, max {summary['max']:.2f}"
+        )
+    return 0
+
+
+def _league(args: argparse.Namespace) -> int:
+    import json
+    import sys
+
+    from muzero.league import LeagueSettings, plot_league, run_league
+    from muzero.runtime import configure_torch
+
+    configure_torch()
+    anchors = [a for a in args.anchors.split(",") if a]
+    settings = LeagueSettings(args.games, args.num_simulations, args.sample_moves, args.seed)
+    run_dir = Path(args.run_dir)
+
+    def progress(line: str) -> None:
+        print(f"\r{line[:100]:<100}", end="", file=sys.stderr, flush=True)
+
+    try:
+        result = run_league(run_dir, anchors, settings, args.max_checkpoints, progress)
+    except ValueError as e:
+        if isinstance(e, (ConfigError, CheckpointError)):
+            raise
+        raise ConfigError(f"league: {e}") from None
+    print(file=sys.stderr)
+    plot = Path(args.plot) if args.plot else run_dir / "league" / "ratings.png"
+    plot_league(result, plot, title=f"{run_dir.name} league")
+    if args.json:
+        print(json.dumps({**result.as_dict(), "plot": str(plot)}))
+    else:
+        print(result.table())
+        print(f"{result.played} new games played; plot: {plot}")
+    return 0
+
+
+def _play(args: argparse.Namespace) -> int:
+    from muzero.agent import load_agent
+    from muzero.play import play_session
+    from muzero.runtime import configure_torch
+
+    configure_torch()
+    agent = load_agent(args.checkpoint, seed=args.seed)
+    seat = 1 if args.second else 0
+    while True:
+        outcome = play_session(agent, seat, num_simulations=args.num_simulations)
+        if outcome is None:
+            return 0
+        try:
+            again = input("play again? [y/N] ").strip().lower()
+        except EOFError:
+            return 0
+        if again not in ("y", "yes"):
+            return 0
+        seat = 1 - seat
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -56,6 +169,67 @@ def build_parser() -> argparse.ArgumentParser:
         help="override a config value, e.g. --set search.num_simulations=50",
     )
     train.set_defaults(func=_train)
+
+    ev = sub.add_parser(
+        "evaluate",
+        help="score a checkpoint: both seats against an opponent, or episode returns",
+    )
+    ev.add_argument("checkpoint", help="a checkpoint file or a run directory (its latest)")
+    ev.add_argument(
+        "--opponent",
+        default="random",
+        help="random, perfect (tictactoe), alphabeta:DEPTH (connect_four), mcts:SIMS, "
+        "or another checkpoint (default random)",
+    )
+    ev.add_argument("--games", type=int, default=100, help="games per seat (default 100)")
+    ev.add_argument(
+        "--episodes", type=int, default=20, help="single-agent games: episodes (default 20)"
+    )
+    ev.add_argument("--num-simulations", type=int, default=None, help="the agent's search budget")
+    ev.add_argument(
+        "--opponent-simulations", type=int, default=None, help="an opponent checkpoint's budget"
+    )
+    ev.add_argument(
+        "--raw-policy", action="store_true", help="single-agent games: act on f's policy, no search"
+    )
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--json", action="store_true", help="one JSON object instead of the table")
+    ev.set_defaults(func=_evaluate)
+
+    league = sub.add_parser("league", help="round robin of a run's checkpoints and anchors, rated")
+    league.add_argument("run_dir", help="a training run directory")
+    league.add_argument(
+        "--anchors",
+        default="random,mcts:100",
+        help="fixed players besides the checkpoints, comma-separated (random is always one)",
+    )
+    league.add_argument("--games", type=int, default=20, help="games per pair and seat")
+    league.add_argument(
+        "--max-checkpoints",
+        type=int,
+        default=8,
+        help="evenly spaced checkpoints, last kept; 0: all",
+    )
+    league.add_argument("--num-simulations", type=int, default=None)
+    league.add_argument(
+        "--sample-moves",
+        type=int,
+        default=1,
+        help="opening moves each checkpoint samples from its search policy (varies the games)",
+    )
+    league.add_argument("--seed", type=int, default=0)
+    league.add_argument(
+        "--plot", default=None, help="PNG path (default RUN_DIR/league/ratings.png)"
+    )
+    league.add_argument("--json", action="store_true")
+    league.set_defaults(func=_league)
+
+    play = sub.add_parser("play", help="play a board game against a checkpoint in the terminal")
+    play.add_argument("checkpoint", help="a checkpoint file or a run directory (its latest)")
+    play.add_argument("--second", action="store_true", help="let the agent move first")
+    play.add_argument("--num-simulations", type=int, default=None)
+    play.add_argument("--seed", type=int, default=0)
+    play.set_defaults(func=_play)
     return parser
 
 

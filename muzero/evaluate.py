@@ -1,15 +1,19 @@
 """Evaluation: a searching agent against fixed opponents, batched over games.
 
-The agent acts greedily (temperature 0, no root noise); each of the B games of a vector game is an
-independent match, and every game where the agent is to move joins one batched search.
+A match is B games stepped in lockstep; a `Player` picks actions for the games where it is to
+move, so a network's search runs once per ply over all of them. Every game draws its randomness
+from its own seed (the match seed and its index), so games are independent of each other and a
+match is reproducible from its seed.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
+import games
 from games.base import BoardVectorGame
 from games.opponents import (
     AlphaBetaConnectFour,
@@ -19,6 +23,7 @@ from games.opponents import (
     RandomOpponent,
 )
 from muzero.inference import NetworkSearch
+from muzero.stats import wilson_interval
 
 OPPONENTS = "random, perfect (tictactoe), alphabeta:DEPTH (connect_four), mcts:SIMS"
 
@@ -40,6 +45,120 @@ def make_opponent(spec: str, game: str, seed: int = 0) -> Opponent:
     raise ValueError(f"unknown opponent {spec!r} for {game}; known: {OPPONENTS}")
 
 
+def game_seed(seed: int, *key: int) -> int:
+    """A 31-bit seed for one game of a match: games are independent and reproducible."""
+    # 31 bits: OpenSpiel's bots take a signed int.
+    return int(np.random.SeedSequence([seed, *key]).generate_state(1)[0] >> 1)
+
+
+class Player(Protocol):
+    """One side of a batch of matches: picks actions for the games where it is to move."""
+
+    name: str
+
+    def reset(self, num_games: int, seed: int) -> None:
+        """Prepare for `num_games` new games; game i draws its randomness from (seed, i)."""
+        ...
+
+    def select(self, game: BoardVectorGame, indices: np.ndarray) -> np.ndarray:
+        """Return actions [len(indices)] for the games `indices` [N] of `game`."""
+        ...
+
+
+class SearchPlayer:
+    """A network's search as a player, batched over every game where it is to move.
+
+    It plays greedily (the most visited action, no root noise); with `sample_moves` > 0 its first
+    that many moves of each game are drawn from the search policy instead, with each game's own
+    generator, which gives varied games between deterministic agents (leagues).
+    """
+
+    def __init__(
+        self,
+        search: NetworkSearch,
+        name: str = "agent",
+        num_simulations: int | None = None,
+        sample_moves: int = 0,
+    ) -> None:
+        """Play with `search`, optionally at another simulation budget."""
+        self.search = search
+        self.name = name
+        self.num_simulations = num_simulations
+        self.sample_moves = sample_moves
+        self._rngs: list[np.random.Generator] = []
+        self._moves = np.zeros(0, np.int64)
+        self._search_rng = np.random.default_rng(0)
+
+    def reset(self, num_games: int, seed: int) -> None:
+        """Give each game its own generator for sampled moves."""
+        self._rngs = [np.random.default_rng(game_seed(seed, i)) for i in range(num_games)]
+        self._moves = np.zeros(num_games, np.int64)
+
+    def select(self, game: BoardVectorGame, indices: np.ndarray) -> np.ndarray:
+        """One batched search over the games `indices`."""
+        result = self.search.run(
+            game.observation()[indices],
+            game.legal_mask()[indices],
+            self._search_rng,
+            temperature=0.0,
+            add_noise=False,
+            num_simulations=self.num_simulations,
+        )
+        actions = result.action.copy()
+        for k in np.flatnonzero(self._moves[indices] < self.sample_moves):
+            policy = result.policy_target[k].astype(np.float64)
+            actions[k] = self._rngs[indices[k]].choice(len(policy), p=policy / policy.sum())
+        self._moves[indices] += 1
+        return actions
+
+
+class OpponentPlayer:
+    """A fixed opponent (random, perfect, alphabeta:D, mcts:N) with one instance per game."""
+
+    def __init__(self, spec: str, game: str) -> None:
+        """Check the spec now, so that a bad one fails before any game is played."""
+        make_opponent(spec, game, 0)
+        self.spec = spec
+        self.game = game
+        self.name = spec
+        self._opponents: list[Opponent] = []
+
+    def reset(self, num_games: int, seed: int) -> None:
+        """One freshly seeded opponent per game."""
+        self._opponents = [
+            make_opponent(self.spec, self.game, game_seed(seed, i)) for i in range(num_games)
+        ]
+
+    def select(self, game: BoardVectorGame, indices: np.ndarray) -> np.ndarray:
+        """Each game's opponent picks from its history."""
+        legal = game.legal_mask()
+        return np.array(
+            [self._opponents[i].select(game.history(int(i)), legal[i]) for i in indices],
+            dtype=np.int64,
+        )
+
+
+def play_games(game: str, first: Player, second: Player, num_games: int, seed: int) -> np.ndarray:
+    """Play `num_games` games of `game`, `first` moving first; outcomes [N] from first's view."""
+    board = games.make(game, num_envs=num_games, seed=seed)
+    if not isinstance(board, BoardVectorGame) or board.num_players != 2:
+        raise ValueError(f"{game} is not a two-player board game")
+    first.reset(num_games, game_seed(seed, 0))
+    second.reset(num_games, game_seed(seed, 1))
+    outcome = np.zeros(num_games, np.float32)
+    while not board.is_over().all():
+        to_play, live = board.to_play(), board.legal_mask().any(1)
+        actions = np.zeros(num_games, np.int64)
+        for seat, player in enumerate((first, second)):
+            indices = np.flatnonzero(live & (to_play == seat))
+            if indices.size:
+                actions[indices] = player.select(board, indices)
+        reward, done = board.step(actions)
+        # The reward belongs to the mover; turn it to the first player's view.
+        outcome[done] = np.where(to_play == 0, reward, -reward)[done]
+    return outcome
+
+
 @dataclass
 class MatchResult:
     """Wins, draws and losses of the agent in one seat."""
@@ -47,6 +166,11 @@ class MatchResult:
     wins: int
     draws: int
     losses: int
+
+    @classmethod
+    def from_outcomes(cls, outcomes: np.ndarray) -> MatchResult:
+        """Count outcomes [N] (+1 win, 0 draw, -1 loss) from the agent's view."""
+        return cls(int((outcomes > 0).sum()), int((outcomes == 0).sum()), int((outcomes < 0).sum()))
 
     @property
     def games(self) -> int:
@@ -58,60 +182,91 @@ class MatchResult:
         """Mean score with a draw as one half."""
         return (self.wins + 0.5 * self.draws) / max(self.games, 1)
 
+    def interval(self, outcome: str) -> tuple[float, float]:
+        """The 95% Wilson interval of the rate of 'wins', 'draws' or 'losses'."""
+        return wilson_interval(getattr(self, outcome), self.games)
 
-def play_against(
-    search: NetworkSearch,
-    game: BoardVectorGame,
-    opponent: Opponent,
-    agent_seat: int,
-    rng: np.random.Generator,
-    num_simulations: int | None = None,
-) -> MatchResult:
-    """Play one game in each of the B games of `game`, the agent in `agent_seat` (0 moves first)."""
-    game.reset()
-    outcome = np.zeros(game.num_envs, np.float32)
-    while not game.is_over().all():
-        to_play, legal = game.to_play(), game.legal_mask()
-        live = legal.any(1)
-        mine = live & (to_play == agent_seat)
-        actions = np.zeros(game.num_envs, np.int64)
-        if mine.any():
-            result = search.run(
-                game.observation()[mine],
-                legal[mine],
-                rng,
-                temperature=0.0,
-                add_noise=False,
-                num_simulations=num_simulations,
-            )
-            actions[mine] = result.action
-        for i in np.flatnonzero(live & ~mine):
-            actions[i] = opponent.select(game.history(int(i)), legal[i])
-        reward, done = game.step(actions)
-        outcome[done] = np.where(to_play == agent_seat, reward, -reward)[done]
-    return MatchResult(
-        wins=int((outcome > 0).sum()),
-        draws=int((outcome == 0).sum()),
-        losses=int((outcome < 0).sum()),
+
+@dataclass
+class SeatResults:
+    """An agent's results against one opponent, moving first and moving second."""
+
+    agent: str
+    opponent: str
+    first: MatchResult
+    second: MatchResult
+
+    @property
+    def score(self) -> float:
+        """Mean score over both seats, a draw as one half."""
+        return (self.first.score + self.second.score) / 2
+
+    def as_dict(self) -> dict[str, float]:
+        """Flat counts per seat, the score and the 95% Wilson intervals of each rate."""
+        out: dict[str, Any] = {"agent": self.agent, "opponent": self.opponent}
+        for label, r in (("first", self.first), ("second", self.second)):
+            for outcome in ("wins", "draws", "losses"):
+                lo, hi = r.interval(outcome)
+                out[f"{label}_{outcome}"] = getattr(r, outcome)
+                out[f"{label}_{outcome}_ci95"] = [round(lo, 4), round(hi, 4)]
+        out["score"] = self.score
+        return out
+
+    def table(self) -> str:
+        """A text table: wins, draws, losses per seat with 95% Wilson intervals of each rate."""
+        head = f"{self.agent} vs {self.opponent}"
+        rows = [head, f"{'seat':<7}{'games':>6}  {'wins':<20}{'draws':<20}{'losses':<20}"]
+        for label, r in (("first", self.first), ("second", self.second), ("both", None)):
+            if r is None:
+                r = MatchResult(
+                    self.first.wins + self.second.wins,
+                    self.first.draws + self.second.draws,
+                    self.first.losses + self.second.losses,
+                )
+            cells = []
+            for outcome in ("wins", "draws", "losses"):
+                lo, hi = r.interval(outcome)
+                cells.append(f"{getattr(r, outcome):>4} [{lo:4.0%}, {hi:4.0%}]".ljust(20))
+            rows.append(f"{label:<7}{r.games:>6}  {''.join(cells)}")
+        rows.append(f"score (draw = 1/2): {self.score:.3f}; intervals are 95% Wilson")
+        return "\n".join(rows)
+
+
+def evaluate_seats(
+    agent: Player, opponent: Player, game: str, games_per_seat: int, seed: int = 0
+) -> SeatResults:
+    """Play `games_per_seat` games with the agent first and as many with it second."""
+    as_first = play_games(game, agent, opponent, games_per_seat, game_seed(seed, 0))
+    as_second = -play_games(game, opponent, agent, games_per_seat, game_seed(seed, 1))
+    return SeatResults(
+        agent.name,
+        opponent.name,
+        MatchResult.from_outcomes(as_first),
+        MatchResult.from_outcomes(as_second),
     )
 
 
 def evaluate_both_seats(
     search: NetworkSearch,
-    game: BoardVectorGame,
-    opponent: Opponent,
-    rng: np.random.Generator,
+    game: str,
+    opponent: str,
+    games_per_seat: int,
+    seed: int = 0,
     num_simulations: int | None = None,
 ) -> dict[str, float]:
-    """Play B games in each seat; wins, draws, losses per seat and the mean score."""
-    out: dict[str, float] = {}
-    total = 0.0
-    for seat, label in ((0, "first"), (1, "second")):
-        r = play_against(search, game, opponent, seat, rng, num_simulations)
-        out |= {f"{label}_wins": r.wins, f"{label}_draws": r.draws, f"{label}_losses": r.losses}
-        total += r.score
-    out["score"] = total / 2
-    return out
+    """A network's search against an opponent spec in both seats: counts per seat and score."""
+    result = evaluate_seats(
+        SearchPlayer(search, num_simulations=num_simulations),
+        OpponentPlayer(opponent, game),
+        game,
+        games_per_seat,
+        seed,
+    )
+    return {
+        f"{label}_{o}": getattr(r, o)
+        for label, r in (("first", result.first), ("second", result.second))
+        for o in ("wins", "draws", "losses")
+    } | {"score": result.score}
 
 
 def tictactoe_optimal_move_rate(
@@ -134,3 +289,42 @@ def tictactoe_optimal_move_rate(
         int(a) in info.optimal_moves for a, (_, info) in zip(result.action, positions, strict=True)
     ]
     return float(np.mean(good))
+
+
+def evaluate_agent_episodes(
+    agent: Any,
+    episodes: int,
+    seed: int = 0,
+    num_simulations: int | None = None,
+    raw_policy: bool = False,
+) -> np.ndarray:
+    """Undiscounted returns [N] of a single-agent game's episodes, played greedily in lockstep.
+
+    With `raw_policy` the agent plays the prediction network's most likely legal action at the
+    root, without any search: the gap to the searched score is what planning adds.
+    """
+    env = games.make(agent.game, num_envs=episodes, seed=seed)
+    if env.num_players != 1:
+        raise ValueError(f"{agent.game} has {env.num_players} players; use evaluate_seats")
+    env.reset(seed=seed)
+    returns = np.zeros(episodes, np.float64)
+    live = np.ones(episodes, bool)
+    rng = np.random.default_rng(seed)
+    while live.any():
+        legal = env.legal_mask()
+        actions = np.zeros(episodes, np.int64)
+        idx = np.flatnonzero(live)
+        obs = env.observation()[idx]
+        if raw_policy:
+            root, _ = agent.search.root_inference(obs)
+            logits = np.where(legal[idx], root.prior_logits, -np.inf)
+            actions[idx] = logits.argmax(1)
+        else:
+            result = agent.search.run(
+                obs, legal[idx], rng, 0.0, add_noise=False, num_simulations=num_simulations
+            )
+            actions[idx] = result.action
+        reward, done = env.step(actions)
+        returns[live] += reward[live]
+        live &= ~done
+    return returns

@@ -37,7 +37,7 @@ from muzero.checkpoint import (
     save_checkpoint,
 )
 from muzero.config import ConfigError, RunConfig, load_config, to_toml
-from muzero.evaluate import evaluate_both_seats, make_opponent
+from muzero.evaluate import evaluate_both_seats
 from muzero.inference import NetworkSearch
 from muzero.learner import Learner
 from muzero.networks import MuZeroNetwork
@@ -308,21 +308,24 @@ class TrainingSession:
         e = self.config.evaluation
         if e.games <= 0 or self.learner.step % e.interval_steps != 0:
             return
+        if self.probe.num_players != 2:
+            return  # single-agent games are scored with `muzero evaluate`
         if self._evaluation is None:
-            if self.probe.num_players != 2:
-                return  # single-agent evaluation comes with `muzero evaluate`
-            game = games.make(self.config.game.name, num_envs=e.games, seed=self.config.seed)
-            opponent = make_opponent(e.opponent, self.config.game.name, self.config.seed)
-            search = NetworkSearch(
+            self._evaluation = NetworkSearch(
                 self.network,
                 self.config.search,
                 self.config.game.discount,
                 two_player=True,
                 device=self.config.device,
             )
-            self._evaluation = (game, opponent, search)
-        game, opponent, search = self._evaluation
-        result = evaluate_both_seats(search, game, opponent, self.rng, e.num_simulations or None)
+        result = evaluate_both_seats(
+            self._evaluation,
+            self.config.game.name,
+            e.opponent,
+            e.games,
+            seed=self.config.seed + self.learner.step,
+            num_simulations=e.num_simulations or None,
+        )
         self.last_evaluation = {f"eval_{k}": v for k, v in result.items()}
         self.metrics.log(
             self.learner.step, {**self.last_evaluation, "eval_opponent_games": e.games}

@@ -16,17 +16,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
-import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from benchlib import checkpoints_with_times, train_for
 
-import games
-from games.opponents import PerfectTicTacToe, RandomOpponent
 from muzero.checkpoint import load_checkpoint
 from muzero.config import load_config
 from muzero.evaluate import evaluate_both_seats, tictactoe_optimal_move_rate
@@ -42,10 +37,9 @@ def score_checkpoint(path: Path, config, games_per_seat: int, seed: int) -> dict
     network.load_state_dict(payload["model"])
     search = NetworkSearch(network, config.search, config.game.discount, two_player=True)
     rng = np.random.default_rng(seed)
-    game = games.make("tictactoe", num_envs=games_per_seat, seed=seed)
     out = {"step": int(payload["step"])}
-    for name, opponent in (("perfect", PerfectTicTacToe(seed)), ("random", RandomOpponent(seed))):
-        r = evaluate_both_seats(search, game, opponent, rng)
+    for name in ("perfect", "random"):
+        r = evaluate_both_seats(search, "tictactoe", name, games_per_seat, seed)
         for seat in ("first", "second"):
             out[f"{name}_{seat}"] = [r[f"{seat}_wins"], r[f"{seat}_draws"], r[f"{seat}_losses"]]
     out["optimal_move_rate"] = tictactoe_optimal_move_rate(search, rng)
@@ -62,27 +56,15 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
     configure_torch()
-    run_dir = args.run_dir or Path(tempfile.mkdtemp(prefix="bench-ttt-")) / "run"
-    command = [sys.executable, "-m", "muzero.cli", "train", args.config, "--run-dir", str(run_dir)]
-    command += ["--sync"] if args.sync else []
-    for item in args.set:
-        command += ["--set", item]
-    print("running:", " ".join(command), file=sys.stderr)
-    start = time.time()
-    process = subprocess.Popen(command)
-    try:
-        process.wait(timeout=args.max_seconds)
-    except subprocess.TimeoutExpired:
-        (run_dir / "STOP").touch()  # the run's own clean stop: final checkpoint, files closed
-        process.wait(timeout=120)
-    train_seconds = time.time() - start
+    run_dir, start, train_seconds = train_for(
+        args.config, args.max_seconds, args.run_dir, args.sync, args.set
+    )
     config = load_config(run_dir / "config.toml")
-    checkpoints = sorted((run_dir / "checkpoints").glob("checkpoint-*.pt"))
     seconds_to_perfect = None
     rows, perfect_row = [], None
-    for path in checkpoints:
+    for seconds, path in checkpoints_with_times(run_dir, start):
         row = score_checkpoint(path, config, args.games, seed=config.seed)
-        row["seconds"] = round(os.path.getmtime(path) - start, 1)
+        row["seconds"] = round(seconds, 1)
         rows.append(row)
         print(json.dumps(row), file=sys.stderr)
         if perfect_row is None and row["perfect_first"][2] == 0 and row["perfect_second"][2] == 0:
