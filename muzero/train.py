@@ -178,11 +178,16 @@ class Progress:
             "games_per_s": (games_seen - self.last_games) / dt,
             "elapsed_s": now - self.start,
         }
-        loss = losses.get("loss", float("nan"))
+        if "loss" in losses:
+            loss = (
+                f"loss {losses['loss']:.4f} (v {losses.get('value_loss', 0):.3f} "
+                f"r {losses.get('reward_loss', 0):.3f} p {losses.get('policy_loss', 0):.3f})"
+            )
+        else:
+            loss = "loss - (waiting for data)"
         line = (
             f"[{now - self.start:7.1f}s] step {step}/{self.total} | games {games_seen} | "
-            f"positions {positions} | loss {loss:.4f} (v {losses.get('value_loss', 0):.3f} "
-            f"r {losses.get('reward_loss', 0):.3f} p {losses.get('policy_loss', 0):.3f}) | "
+            f"positions {positions} | {loss} | "
             f"{rates['steps_per_s']:.1f} steps/s {rates['games_per_s']:.1f} games/s{extra}"
         )
         print(line, file=self.stream, flush=True)

@@ -107,7 +107,8 @@ def test_async_run_with_an_actor_process_and_clean_interrupt(tmp_path):
         stderr=subprocess.STDOUT,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
-    deadline = time.time() + 120
+    # Generous: on a loaded machine the learner may take minutes to reach 40 steps.
+    deadline = time.time() + 300
     while time.time() < deadline:
         checkpoint = latest_checkpoint(run_dir / "checkpoints")
         if checkpoint is not None and load_checkpoint(checkpoint)["step"] >= 40:
