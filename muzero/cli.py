@@ -1,8 +1,9 @@
-"""The `muzero` command line: `muzero train CONFIG [options]`."""
+"""The `muzero` command line: `muzero train CONFIG [options]`, `muzero replay PATH [options]`."""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -26,6 +27,189 @@ def _train(args: argparse.Namespace) -> int:
     config = load_config(args.config, overrides)
     run_training(config, run_dir=args.run_dir, sync=args.sync)
     return 0
+
+
+class _ReplayUsageError(ValueError):
+    """A `muzero replay` option that cannot be used as given."""
+
+
+def _replay(args: argparse.Namespace) -> int:
+    """`muzero replay`: list games, step through one, export it, diagnose a model on it."""
+    from muzero.replay.store import StoreError
+
+    try:
+        return _replay_run(args)
+    except (StoreError, _ReplayUsageError) as e:
+        print(f"muzero: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        # The reader (e.g. `| head`) has gone: stop quietly, without a second error at exit.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+
+
+def _replay_run(args: argparse.Namespace) -> int:
+    import math
+
+    from muzero.replay import viewer
+
+    out, err = sys.stdout, sys.stderr
+    if args.outcome is not None:
+        try:
+            viewer.parse_outcome(args.outcome)
+        except ValueError as e:
+            raise _ReplayUsageError(str(e)) from None
+    if args.depth is not None and args.depth < 1:
+        raise _ReplayUsageError(f"--depth {args.depth}: unroll at least 1 step")
+    if args.export and Path(args.export).suffix.lower() not in (".gif", ".mcap"):
+        raise _ReplayUsageError(f"--export {args.export}: the file must end in .gif or .mcap")
+    if args.follow:
+        on_game = None
+        if args.play is not None:
+
+            def on_game(entry: viewer.Entry) -> None:
+                viewer.play(viewer.GameView.build(entry.record), out, args.play)
+
+        viewer.follow(
+            args.path,
+            out,
+            err,
+            poll_seconds=args.poll,
+            max_games=args.max_games,
+            timeout=args.timeout,
+            show_existing=args.last or 0,
+            on_game=on_game,
+        )
+        return 0
+    catalog = viewer.open_logs(args.path)
+    for warning in catalog.warnings:
+        print(f"warning: {warning}", file=err)
+    discount, _ = viewer.log_settings(catalog.metadata)
+    if args.game is None or any(c in args.game for c in "*?["):
+        entries = viewer.filter_entries(
+            catalog.entries, args.game, args.min_length, args.outcome, args.last
+        )
+        if args.json:
+            print(viewer.dumps([viewer.summary_row(e) for e in entries]), file=out)
+        else:
+            print(viewer.format_table(entries), file=out)
+            print(f"{len(entries)} of {len(catalog.entries)} games", file=err)
+        return 0
+    entry = catalog.find(args.game)
+    record = entry.record
+    diagnosis = model = None
+    if args.model is not None:
+        from muzero.replay.diagnose import diagnose, format_diagnosis, load_model, plot_errors
+
+        network, payload, config = load_model(args.model, record)
+        if not catalog.metadata.get("config"):
+            discount = config.game.discount  # an old log without its config: trust the model's
+        trained = config.training.num_unroll_steps
+        depth = args.depth if args.depth is not None else max(trained, 1)
+        diagnosis = diagnose(
+            network,
+            record,
+            depth,
+            discount,
+            two_player=viewer.is_two_player(record),
+            trained_depth=trained,
+        )
+        model = viewer.ModelNumbers(diagnosis.pred_value[:, 0], diagnosis.pred_reward[:, 1])
+    view = viewer.GameView.build(record, discount, model=model)
+    quiet = bool(args.export or args.json)
+    if args.export:
+        from muzero.replay import export
+
+        fps = args.play if args.play is not None else 2.0
+        if Path(args.export).suffix.lower() == ".gif":
+            export.export_gif(view, args.export, fps=fps)
+        else:
+            export.export_mcap(view, args.export, catalog.metadata)
+        print(f"wrote {args.export}", file=err)
+    if args.json:
+        doc = viewer.game_json(view, entry.path)
+        if diagnosis is not None:
+            doc["diagnosis"] = diagnosis.to_json()
+        print(viewer.dumps(doc), file=out)
+    if diagnosis is not None and not args.json:
+        title = (
+            f"model {payload['path']} (step {payload.get('step', '?')}, trained to unroll "
+            f"{trained}) on game {record.game_id} ({record.length} steps)"
+        )
+        print(format_diagnosis(diagnosis, title), file=out)
+        plot = args.plot or f"{record.game_id.replace('/', '_')}-model-error.png"
+        try:
+            plot_errors(diagnosis, plot, f"{record.game_id}: model error against unroll depth")
+        except OSError as e:
+            raise _ReplayUsageError(f"{plot}: cannot write the plot: {e.strerror or e}") from None
+        print(f"wrote {plot}", file=err)
+        if not (args.step or args.play is not None):
+            return 0
+    if quiet:
+        return 0
+    if args.play is not None:
+        viewer.play(view, out, args.play, clear=out.isatty())
+    elif sys.stdin.isatty() and out.isatty():
+        viewer.step_through(view, viewer.terminal_keys(), out, clear=True)
+    else:  # not a terminal (a pipe, a file): every frame, one after another
+        viewer.play(view, out, fps=math.inf)
+    return 0
+
+
+def _add_replay_parser(sub: argparse._SubParsersAction) -> None:
+    replay = sub.add_parser(
+        "replay",
+        help="list, step through, export and diagnose recorded games",
+        description="Without --game: a table of the games found. With --game ID: step through "
+        "that game (n/p or arrows, q quits; every frame at once when not a terminal).",
+    )
+    replay.add_argument("path", help="an MCAP file, a run directory or its replay/ folder")
+    replay.add_argument(
+        "--game",
+        metavar="ID",
+        help="the game to show ('latest': the newest); an ID with * or ? filters the table",
+    )
+    replay.add_argument("--min-length", type=int, default=0, metavar="N", help="table filter")
+    replay.add_argument(
+        "--outcome", metavar="WHAT", help="table filter: win, loss, draw (player 0) or e.g. '>=10'"
+    )
+    replay.add_argument("--last", type=int, metavar="N", help="only the N most recent games")
+    replay.add_argument(
+        "--play",
+        type=float,
+        nargs="?",
+        const=2.0,
+        metavar="FPS",
+        help="run the game at FPS steps a second (default 2) instead of stepping by keys",
+    )
+    replay.add_argument(
+        "--follow", action="store_true", help="print each new game of a running run"
+    )
+    replay.add_argument("--poll", type=float, default=1.0, metavar="S", help=argparse.SUPPRESS)
+    replay.add_argument("--max-games", type=int, metavar="N", help="--follow: stop after N games")
+    replay.add_argument("--timeout", type=float, metavar="S", help="--follow: stop after S s")
+    replay.add_argument(
+        "--export", metavar="FILE", help="write the game to FILE.gif, or FILE.mcap for Foxglove"
+    )
+    replay.add_argument("--json", action="store_true", help="print JSON instead of text")
+    replay.add_argument(
+        "--model",
+        metavar="CHECKPOINT",
+        help="re-run this checkpoint on the game: error of value and reward per unroll depth",
+    )
+    replay.add_argument(
+        "--depth",
+        type=int,
+        metavar="K",
+        help="--model: unroll depth (default: the checkpoint's training unroll; more = beyond)",
+    )
+    replay.add_argument(
+        "--plot", metavar="PNG", help="--model: where the plot goes (default ID-model-error.png)"
+    )
+    replay.add_argument("--step", action="store_true", help="--model: also step through the game")
+    replay.set_defaults(func=_replay)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -56,6 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="override a config value, e.g. --set search.num_simulations=50",
     )
     train.set_defaults(func=_train)
+    _add_replay_parser(sub)
     return parser
 
 

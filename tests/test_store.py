@@ -307,6 +307,15 @@ def _segment_with_boundaries(
     return data, ends
 
 
+def _record_ends_before_first_chunk(data: bytes) -> set[int]:
+    """Byte offsets where a record before the first chunk ends (opcode u8, length u64le)."""
+    ends, offset = set(), 8
+    while offset + 9 <= len(data) and data[offset] != 0x06:  # 0x06: Chunk
+        offset += 9 + int.from_bytes(data[offset + 1 : offset + 9], "little")
+        ends.add(offset)
+    return ends
+
+
 @pytest.mark.parametrize("multi_chunk", [False, True])
 def test_recovery_after_truncation_at_many_cut_points(tmp_path: Path, multi_chunk: bool) -> None:
     """Exactly the games whose bytes end before the cut come back; nothing raises."""
@@ -321,6 +330,8 @@ def test_recovery_after_truncation_at_many_cut_points(tmp_path: Path, multi_chun
     cuts = {0, 1, 7, 8, 9, len(data)} | set(rng.integers(0, len(data), 150).tolist())
     for end in ends:
         cuts |= {end - 2, end - 1, end, end + 1, end + 9}
+    # Cuts between the records before the first chunk (header, metadata) are clean ends, too.
+    preamble = _record_ends_before_first_chunk(data)
     path = tmp_path / "cut-000000.mcap.tmp"
     for cut in sorted(c for c in cuts if 0 <= c <= len(data)):
         path.write_bytes(data[:cut])
@@ -331,7 +342,7 @@ def test_recovery_after_truncation_at_many_cut_points(tmp_path: Path, multi_chun
             assert_same(got, expected)
         if cut < len(data):
             assert result.problems and all(str(path) in p for p in result.problems), cut
-        if 8 < cut < len(data) and cut not in ends:
+        if 8 < cut < len(data) and cut not in ends and cut not in preamble:
             # Cut inside a record, or cleanly between two chunks of one game.
             joined = "\n".join(result.problems)
             assert "truncated" in joined or "1 partial game(s)" in joined, cut

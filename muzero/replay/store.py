@@ -17,9 +17,12 @@ Channels (one segment)
     ``"|b1"``) carries byte order, so arrays round-trip bit for bit. Fields: observations (one frame
     per step, never stacked), actions, rewards, to_play, legal_masks, root_values, policy_targets.
 ``/step``    JSON with a JSON schema (Foxglove opens and plots it): game_id, index, action, reward,
-    to_play, root_value (``step_records="light"``, the default); ``"full"`` adds legal_actions and
-    policy_target lists; ``"none"`` omits the channel. Written for viewing only: the reader takes
-    every array from ``/arrays``. Non-finite floats are written as null.
+    to_play, root_value, policy_entropy (``step_records="light"``, the default); ``"full"`` adds
+    legal_actions and policy_target lists; ``"none"`` omits the channel. Written for viewing only:
+    the reader takes every array from ``/arrays``. Non-finite floats are written as null.
+``/image``   JSON with Foxglove's ``foxglove.RawImage`` schema: each step's observation as a
+    picture, for image-like observations only (``foxglove.image_layout``; ``images=`` overrides),
+    so Foxglove shows the game as video beside the ``/step`` plots. Older files lack it.
 ``/game``    JSON with a JSON schema: the game's summary. Written LAST for each game: a game is
     complete exactly when its ``/game`` message has been read after all its ``/arrays`` blocks.
 Metadata record ``muzero``: the caller's strings (resolved config TOML, code version) plus
@@ -50,6 +53,9 @@ one JSON ``/step`` message per step with every scalar plus legal-action and poli
       /arrays + light /step  (default)          1372 (6.9)      682 (3.4)   30889
       /arrays + full /step                      2922 (14.6)     741 (3.7)   45904
     ``durable=True`` (fsync per game) adds about 400 µs a game on this disk.
+    ``/image`` (on by default for image-like observations) adds about 3-4 ms and 14 kB (+40%) to
+    a MinAtar-like game of 200 steps, mostly mcap's cost per message: ``images=False`` where
+    self-play throughput matters more than watching the games in Foxglove.
 
 The reader never decodes ``/step``, yet pays mcap's ~2-3 µs to split each message out of its chunk.
 All-JSON costs 2.6x (tic-tac-toe) to 15x (MinAtar) the read time of ``/arrays``: 10k MinAtar games
@@ -74,6 +80,13 @@ from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import LIBRARY_IDENTIFIER, MCAP0_MAGIC, CompressionType, IndexType, Writer
 
+from muzero.replay.foxglove import (
+    RAW_IMAGE_SCHEMA,
+    frame_pixels,
+    image_layout,
+    policy_entropy,
+    raw_image_message,
+)
 from muzero.replay.records import ARRAY_FIELDS, GameRecord
 
 FORMAT_VERSION = 1
@@ -103,7 +116,7 @@ _GAME_SCHEMA = {
         "terminated": {"type": "boolean"},
         "length": {"type": "integer"},
         "num_actions": {"type": "integer"},
-        "outcome": {"type": "number"},
+        "outcome": {"type": ["number", "null"], "description": "null: not finite"},
         "created": {"type": "number"},
         "blocks": {"type": "integer", "description": "number of /arrays messages"},
     },
@@ -118,11 +131,16 @@ _STEP_SCHEMA = {
         "game_id": {"type": "string"},
         "index": {"type": "integer"},
         "action": {"type": "integer"},
-        "reward": {"type": "number"},
+        # null stands for a non-finite float (JSON has none).
+        "reward": {"type": ["number", "null"]},
         "to_play": {"type": "integer"},
-        "root_value": {"type": "number"},
+        "root_value": {"type": ["number", "null"]},
+        "policy_entropy": {
+            "type": ["number", "null"],
+            "description": "entropy of the search policy target, in nats",
+        },
         "legal_actions": {"type": "array", "items": {"type": "integer"}},
-        "policy_target": {"type": "array", "items": {"type": "number"}},
+        "policy_target": {"type": "array", "items": {"type": ["number", "null"]}},
     },
     "required": ["game_id", "index", "action", "reward", "to_play", "root_value"],
 }
@@ -172,7 +190,8 @@ def _game_summary(record: GameRecord, blocks: int) -> dict[str, Any]:
         "terminated": bool(record.terminated),
         "length": record.length,
         "num_actions": record.num_actions,
-        "outcome": record.outcome,
+        # JSON has no infinity or NaN (json.dumps would write the invalid token Infinity).
+        "outcome": record.outcome if math.isfinite(record.outcome) else None,
         "created": float(record.created),
         "blocks": blocks,
     }
@@ -193,8 +212,15 @@ class GameWriter:
         durable: bool = False,
         block_bytes: int = 1 << 20,
         chunk_size: int = 1 << 20,
+        images: bool | None = None,
+        step_interval_ns: int = 1,
     ) -> None:
-        """Prepare a writer; the first segment file is created by the first ``write``."""
+        """Prepare a writer; the first segment file is created by the first ``write``.
+
+        ``images``: also write ``/image`` (foxglove.RawImage) per step; None means for image-like
+        observations only (``foxglove.image_layout``). ``step_interval_ns``: log-time spacing of a
+        game's steps (1 ns keeps games apart on the timeline; a viewing export uses ~0.1 s).
+        """
         self.directory = os.fspath(directory)
         if not actor or "/" in actor or os.sep in actor or actor.startswith("."):
             raise StoreError(f"{self.directory}: actor name {actor!r} is not a plain file name")
@@ -225,6 +251,8 @@ class GameWriter:
         self.durable = durable
         self.block_bytes = max(1, int(block_bytes))
         self.chunk_size = chunk_size
+        self.images = images
+        self.step_interval_ns = max(1, int(step_interval_ns))
         self.finished_paths: list[str] = []
         self.games_written = 0
         self._seq = self._next_seq()
@@ -328,6 +356,7 @@ class GameWriter:
         writer = self._mcap
         assert writer is not None
         base = int(record.created * 1e9) if record.created > 0 else time.time_ns()
+        dt = self.step_interval_ns
         steps = record.length
         per_step = sum(getattr(record, n)[0:1].nbytes for n in ARRAY_FIELDS) if steps else 1
         stride = max(1, self.block_bytes // max(1, per_step))
@@ -338,19 +367,48 @@ class GameWriter:
             stop = min(steps, start + stride)
             writer.add_message(
                 arrays_channel,
-                log_time=base + start,
+                log_time=base + start * dt,
                 data=_encode_block(record, start, stop),
-                publish_time=base + start,
+                publish_time=base + start * dt,
                 sequence=seq,
             )
         if "/step" in self._channels:
             self._write_steps(record, base)
+        layout = image_layout(record.observations.shape[1:])
+        if self.images or (self.images is None and layout is not None):
+            self._write_images(record, base, layout)
         writer.add_message(
             self._channels["/game"],
-            log_time=base + steps,
-            data=json.dumps(_game_summary(record, len(starts)), separators=(",", ":")).encode(),
-            publish_time=base + steps,
+            log_time=base + steps * dt,
+            data=json.dumps(
+                _game_summary(record, len(starts)), separators=(",", ":"), allow_nan=False
+            ).encode(),
+            publish_time=base + steps * dt,
         )
+
+    def _write_images(self, record: GameRecord, base: int, layout: str | None) -> None:
+        if layout is None and record.observations.ndim == 4:
+            layout = "chw"  # forced on for small planes (a board): draw them anyway
+        if layout is None or record.length == 0:
+            return
+        writer = self._mcap
+        assert writer is not None
+        if "/image" not in self._channels:
+            # Registered on first use: a segment of board games never gets the channel.
+            schema = writer.register_schema(
+                "foxglove.RawImage", "jsonschema", json.dumps(RAW_IMAGE_SCHEMA).encode()
+            )
+            self._channels["/image"] = writer.register_channel("/image", "json", schema)
+        channel = self._channels["/image"]
+        frames = frame_pixels(record.observations, layout)  # one numpy pass over all steps
+        for i, pixels in enumerate(frames):
+            t = base + i * self.step_interval_ns
+            writer.add_message(
+                channel,
+                log_time=t,
+                data=raw_image_message(pixels, t).encode(),
+                publish_time=t,
+            )
 
     def _write_steps(self, record: GameRecord, base: int) -> None:
         writer = self._mcap
@@ -361,6 +419,8 @@ class GameWriter:
         rewards = [_json_number(x) for x in record.rewards.tolist()]
         to_play = record.to_play.tolist()
         values = [_json_number(x) for x in record.root_values.tolist()]
+        entropy = [_json_number(x) for x in policy_entropy(record.policy_targets).tolist()]
+        dt = self.step_interval_ns
         if self.step_records == "full":
             legal = [json.dumps(np.flatnonzero(m).tolist()) for m in record.legal_masks]
             policy = [
@@ -372,11 +432,13 @@ class GameWriter:
             # Formatted by hand: json.dumps of a dict costs more than the MCAP message itself.
             text = (
                 f'{{"game_id":{gid},"index":{i},"action":{actions[i]},"reward":{rewards[i]},'
-                f'"to_play":{to_play[i]},"root_value":{values[i]}'
+                f'"to_play":{to_play[i]},"root_value":{values[i]},'
+                f'"policy_entropy":{entropy[i]}'
             )
             if self.step_records == "full":
                 text += f',"legal_actions":{legal[i]},"policy_target":{policy[i]}'
-            add(channel, log_time=base + i, data=(text + "}").encode(), publish_time=base + i)
+            t = base + i * dt
+            add(channel, log_time=t, data=(text + "}").encode(), publish_time=t)
 
     def _finish_segment(self) -> None:
         if self._mcap is None or self._file is None:
@@ -557,7 +619,10 @@ class _Scanner:
             gid = str(summary["game_id"])
             blocks = sorted(self.pending.pop(gid, []), key=lambda b: b[0])
             if int(summary["format_version"]) > FORMAT_VERSION:
-                raise ValueError(f"format version {summary['format_version']} is newer than ours")
+                raise ValueError(
+                    f"record format version {summary['format_version']} is newer than this "
+                    f"muzero reads ({FORMAT_VERSION}); upgrade muzero"
+                )
             length = int(summary["length"])
             if len(blocks) != int(summary["blocks"]):
                 raise ValueError(f"{len(blocks)} of {summary['blocks']} array blocks present")
@@ -724,9 +789,11 @@ class DirectoryTailer:
         self.warnings: list[str] = []
         self._files: dict[tuple[str, int, int], _Tailed] = {}
         self._seen: set[str] = set()
+        self.last_paths: list[str] = []  # the file of each game the last poll returned
 
     def poll(self) -> list[GameRecord]:
         """Return the complete games not returned before; problems go to ``self.warnings``."""
+        self.last_paths = []
         try:
             entries = sorted(os.scandir(self.directory), key=lambda e: e.name)
         except OSError:
@@ -734,7 +801,9 @@ class DirectoryTailer:
         new: list[GameRecord] = []
         for entry in entries:
             if entry.name.endswith(SEGMENT_SUFFIX) or entry.name.endswith(TMP_SUFFIX):
-                new.extend(self._poll_file(entry))
+                games = self._poll_file(entry)
+                new.extend(games)
+                self.last_paths.extend([entry.path] * len(games))
         return new
 
     def _poll_file(self, entry: os.DirEntry[str]) -> list[GameRecord]:
