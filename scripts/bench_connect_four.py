@@ -1,0 +1,90 @@
+"""Connect four from scratch against OpenSpiel's MCTS bot: win rate after a wall-time budget.
+
+Trains with `muzero train configs/connect_four.toml` (asynchronous, as the README runs it) for
+`--minutes`, then scores checkpoints written at every `--every` minutes of training (by file
+modification time, so scoring does not steal CPU from training) against `mcts:1000` (UCT with
+random rollouts, 1000 simulations a move), `--games` games in each seat, greedy search, no noise.
+`win_rate_vs_mcts1000` counts both seats together with a draw as one half. `minutes` is the
+training time of the first checkpoint that reached `--target`, or of the last one scored.
+
+Usage: python scripts/bench_connect_four.py [--minutes 120] [--every 10] [--games 50]
+           [--config configs/connect_four.toml] [--set KEY=VALUE ...]
+The last line of output is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from benchlib import checkpoints_with_times, train_for
+
+from muzero.agent import load_agent
+from muzero.evaluate import OpponentPlayer, SearchPlayer, evaluate_seats
+from muzero.runtime import configure_torch
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", default="configs/connect_four.toml")
+    parser.add_argument("--minutes", type=float, default=120.0)
+    parser.add_argument("--every", type=float, default=10.0, help="minutes between scored points")
+    parser.add_argument("--games", type=int, default=50, help="games per seat")
+    parser.add_argument("--opponent", default="mcts:1000")
+    parser.add_argument("--target", type=float, default=0.9)
+    parser.add_argument("--run-dir", type=Path, default=None)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    args = parser.parse_args()
+    configure_torch()
+    run_dir, start, train_seconds = train_for(
+        args.config, args.minutes * 60, args.run_dir, False, args.set
+    )
+    timed = checkpoints_with_times(run_dir, start)
+    # The last checkpoint written by each mark (every `--every` minutes), and the final one.
+    picks: dict[float, tuple[float, Path]] = {}
+    for seconds, path in timed:
+        mark = min(-(-seconds // (args.every * 60)) * args.every, args.minutes)
+        picks[mark] = (seconds, path)
+    if timed:
+        picks[float("inf")] = timed[-1]
+    opponent = OpponentPlayer(args.opponent, "connect_four")
+    reached, last, scored = None, None, set()
+    for _, (seconds, path) in sorted(picks.items()):
+        if path in scored:
+            continue
+        scored.add(path)
+        agent = load_agent(path)
+        result = evaluate_seats(
+            SearchPlayer(agent.search, path.name), opponent, "connect_four", args.games, seed=0
+        )
+        last = {
+            "minutes": round(seconds / 60, 2),
+            "step": agent.step,
+            "win_rate": result.score,
+            **{k: v for k, v in result.as_dict().items() if not k.endswith("ci95")},
+        }
+        print(json.dumps(last), file=sys.stderr)
+        if reached is None and result.score >= args.target:
+            reached = last
+    best = reached or last or {}
+    print(
+        json.dumps(
+            {
+                "config": args.config,
+                "opponent": args.opponent,
+                "train_minutes": round(train_seconds / 60, 2),
+                "minutes": best.get("minutes"),
+                "win_rate_vs_mcts1000": best.get("win_rate"),
+                "reached_target": reached is not None,
+                "step": best.get("step"),
+                "games_per_seat": args.games,
+                "run_dir": str(run_dir),
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()
