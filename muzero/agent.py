@@ -41,9 +41,13 @@ class Analysis:
     network_value: float  # f's value at the root before any search
 
     def top_moves(self, n: int = 3) -> list[tuple[int, float, float]]:
-        """The n most visited actions as (action, policy share, Q value)."""
+        """Up to n actions with the largest policy share, as (action, share, Q value)."""
         order = np.lexsort((np.arange(len(self.policy)), -self.policy))[:n]
-        return [(int(a), float(self.policy[a]), float(self.q_values[a])) for a in order]
+        return [
+            (int(a), float(self.policy[a]), float(self.q_values[a]))
+            for a in order
+            if self.policy[a] > 0
+        ]
 
 
 def _check_overrides(search: SearchConfig, overrides: dict[str, Any]) -> SearchConfig:

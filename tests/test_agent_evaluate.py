@@ -68,6 +68,9 @@ def test_agent_plays_pettingzoo_observations_and_matches_our_game(run_dir):
     assert analysis.prior.sum() == pytest.approx(1.0, abs=1e-5)
     assert analysis.policy.sum() == pytest.approx(1.0, abs=1e-5)
     assert len(analysis.top_moves(3)) == 3
+    # Only moves the search gave weight to are listed.
+    tops = agent.analyse(np.ones((3, 3, 2), np.int8) * 0, np.eye(9, dtype=bool)[4]).top_moves(3)
+    assert tops == [(4, 1.0, tops[0][2])]
 
 
 def test_agent_rejects_bad_inputs(run_dir):
