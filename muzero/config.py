@@ -96,6 +96,10 @@ class SelfPlayConfig:
     # Piecewise schedule over training steps for single-agent games: (step, T) pairs.
     temperature_schedule: tuple[tuple[float, float], ...] = ()
     add_noise: bool = True
+    # Chance that a self-play move is a uniformly random legal one instead of the search's: games
+    # then reach positions after blunders, which greedy self-play stops visiting (the search's
+    # statistics are still recorded as the policy target).
+    random_move_probability: float = field(default=0.0, metadata=_range(0.0, 1.0))
     checkpoint_poll_seconds: float = field(default=1.0, metadata=_range(0.0))
     games_per_segment: int = field(default=2000, metadata=_range(1))
 

@@ -33,6 +33,22 @@ def acting_temperature(move: np.ndarray, training_step: int, config: RunConfig) 
     return np.where(move < config.selfplay.temperature_moves, 1.0, 0.0)
 
 
+def explore(
+    action: np.ndarray, legal: np.ndarray, probability: float, rng: np.random.Generator
+) -> np.ndarray:
+    """Replace each action [B] by a uniformly random legal one [B, A] with `probability`."""
+    if probability <= 0:
+        return action
+    swap = (rng.random(action.shape) < probability) & legal.any(1)
+    if not swap.any():
+        return action
+    # Uniform over the legal actions: the argmax of independent uniforms on them.
+    random_action = np.where(legal[swap], rng.random(legal[swap].shape), -1.0).argmax(1)
+    out = action.copy()
+    out[swap] = random_action
+    return out
+
+
 class SelfPlayActor:
     """Plays B games at once with the search; `play_move` returns the games that just finished."""
 
@@ -81,9 +97,12 @@ class SelfPlayActor:
             temperature=acting_temperature(t, self.training_step, self.config),
             add_noise=self.config.selfplay.add_noise,
         )
-        reward, done = game.step(result.action)
+        action = explore(
+            result.action, legal, self.config.selfplay.random_move_probability, self.rng
+        )
+        reward, done = game.step(action)
         self._obs[rows, t] = observation
-        self._action[rows, t] = result.action
+        self._action[rows, t] = action
         self._reward[rows, t] = reward
         self._to_play[rows, t] = to_play
         self._legal[rows, t] = legal

@@ -1,0 +1,32 @@
+"""Self-play exploration: random legal moves in place of the search's."""
+
+import numpy as np
+
+from muzero.selfplay import explore
+
+
+def test_explore_off_keeps_the_search_actions():
+    action = np.array([1, 2, 3])
+    legal = np.ones((3, 9), bool)
+    assert explore(action, legal, 0.0, np.random.default_rng(0)) is action
+
+
+def test_explore_always_plays_uniform_legal_moves():
+    rng = np.random.default_rng(0)
+    legal = np.zeros((20000, 5), bool)
+    legal[:, [0, 2, 4]] = True
+    legal[-1] = False  # a finished game keeps its action
+    action = np.full(20000, 7)
+    out = explore(action, legal, 1.0, rng)
+    assert out[-1] == 7 and action[0] == 7, "the input is not modified"
+    counts = np.bincount(out[:-1], minlength=5)
+    assert counts[1] == counts[3] == 0
+    np.testing.assert_allclose(counts[[0, 2, 4]] / 19999, 1 / 3, atol=0.02)
+
+
+def test_explore_swaps_about_the_given_share():
+    rng = np.random.default_rng(1)
+    legal = np.zeros((10000, 2), bool)
+    legal[:, 1] = True
+    out = explore(np.zeros(10000, np.int64), legal, 0.1, rng)
+    assert abs(out.mean() - 0.1) < 0.015
