@@ -1,7 +1,10 @@
-"""Game adapters: vectorised board games (numpy kernels and pettingzoo) and baseline opponents.
+"""Game adapters: vectorised board games (numpy kernels and pettingzoo), single-agent gymnasium
+envs (classic control, MinAtar, ALE Atari) and baseline opponents.
 
 `make(name, num_envs)` builds a `VectorGame`; `backend="auto"` picks the numpy kernel where one
-exists (tic-tac-toe, connect four) and pettingzoo otherwise (go, chess).
+exists (tic-tac-toe, connect four) and pettingzoo otherwise (go, chess). A gymnasium id
+(`CartPole-v1`, `MinAtar/Breakout-v0`, `ALE/Breakout-v5`) gives a `GymnasiumGame`; its options
+(frame_skip, sticky_action_prob, noop_max, ...) go in `env_kwargs`.
 """
 
 from __future__ import annotations
@@ -26,8 +29,17 @@ def make(
     name: str, num_envs: int, seed: int = 0, backend: str = "auto", **env_kwargs: Any
 ) -> VectorGame:
     """Build `num_envs` games of `name`; `env_kwargs` go to pettingzoo (e.g. go's board_size)."""
+    from games.gym_env import CLASSIC_CONTROL, MINATAR_IDS, is_gym_id
+
+    if is_gym_id(name):
+        from games.gym_env import GymnasiumGame
+
+        if backend not in ("auto", "gymnasium"):
+            raise ValueError(f"game {name!r} has only the 'gymnasium' backend, got {backend!r}")
+        return GymnasiumGame(name, num_envs, seed=seed, **env_kwargs)
     if name not in GAMES:
-        raise unknown_name_error("game", name, GAMES)
+        known = (*GAMES, *CLASSIC_CONTROL, *MINATAR_IDS, "ALE/<Game>-v5")
+        raise unknown_name_error("game", name, known)
     if backend not in BACKENDS:
         raise unknown_name_error("backend", backend, BACKENDS)
     chosen = GAMES[name][0] if backend == "auto" else backend

@@ -33,21 +33,43 @@ def _range(lo: float | None = None, hi: float | None = None, *, lo_open: bool = 
 class GameConfig:
     """Which environment to play and how its returns are discounted."""
 
-    name: str = "tictactoe"
+    name: str = "tictactoe"  # a board game, or a gymnasium id: CartPole-v1, MinAtar/..., ALE/...
     discount: float = field(default=1.0, metadata=_range(0.0, 1.0, lo_open=True))
     max_moves: int = field(default=0, metadata=_range(0))  # 0: the game's own limit
+    # History in the network input: the last S frames plus the S actions that led to them, as
+    # planes (Atari: 32, FIDELITY 1.5). 1: the observation alone. Stacks are built, never stored.
+    stack_frames: int = field(default=1, metadata=_range(1))
+    # Gymnasium games only. Sticky actions: per frame, repeat the previous action with this
+    # probability (Machado et al. 2018; MinAtar's own for MinAtar, whose paper uses 0.1).
+    sticky_action_prob: float = field(default=0.0, metadata=_range(0.0, 1.0))
+    # ALE only: action repeat (paper 4), the max over the last two frames, the frame size and
+    # colour (paper 96x96 RGB), life loss as a terminal in training (EfficientZero; not the
+    # paper), and 1..eval_noop_max no-ops at the start of evaluation episodes (paper 30).
+    frame_skip: int = field(default=4, metadata=_range(1))
+    max_pool: bool = True
+    frame_size: int = field(default=96, metadata=_range(8))
+    grayscale: bool = False
+    life_loss_terminal: bool = False
+    eval_noop_max: int = field(default=0, metadata=_range(0))
 
 
 @dataclass(frozen=True)
 class NetworkConfig:
     """Backbone and heads of the representation, dynamics and prediction functions."""
 
-    backbone: Literal["auto", "mlp", "resnet"] = "auto"
+    # mlp: vectors; resnet: boards at full resolution; conv: one 3x3 conv of `channels` planes
+    # then MLPs on a latent vector (MinAtar's DQN torso, for 10x10 grids on a CPU); atari: the
+    # paper's downsampling of 96x96 frames to 6x6 (FIDELITY 1.6) before the residual tower.
+    backbone: Literal["auto", "mlp", "resnet", "conv", "atari"] = "auto"
     hidden_size: int = field(default=64, metadata=_range(1))  # MLP width and latent size
     num_layers: int = field(default=2, metadata=_range(1))  # MLP depth per function
     channels: int = field(default=32, metadata=_range(1))  # residual tower planes
     num_blocks: int = field(default=2, metadata=_range(0))  # residual blocks per tower
     head_channels: int = field(default=4, metadata=_range(1))  # planes in the prediction heads
+    # atari backbone: planes of the first stride-2 stage (paper 128; later stages use
+    # `channels`, paper 256) and residual blocks at 1/2, 1/4 and 1/8 resolution (paper 2, 3, 3).
+    downsample_channels: int = field(default=128, metadata=_range(1))
+    downsample_blocks: tuple[int, int, int] = (2, 3, 3)
     value_head: Literal["scalar", "categorical"] = "scalar"
     reward_head: Literal["scalar", "categorical"] = "scalar"
     support_size: int = field(default=300, metadata=_range(1))  # bins -support..support
@@ -98,13 +120,17 @@ class SelfPlayConfig:
     add_noise: bool = True
     checkpoint_poll_seconds: float = field(default=1.0, metadata=_range(0.0))
     games_per_segment: int = field(default=2000, metadata=_range(1))
+    # Send an unfinished episode in sequences of this many steps (Atari paper: 200, FIDELITY
+    # 4.12), so the learner sees data before a 27k-step episode ends; 0: whole episodes only.
+    sequence_length: int = field(default=0, metadata=_range(0))
 
 
 @dataclass(frozen=True)
 class ReplayConfig:
     """Replay buffer: capacity, sampling and value targets."""
 
-    capacity: int = field(default=100_000, metadata=_range(1))  # positions
+    # Frames held, one per stored step (a position): the oldest records are evicted past it.
+    capacity: int = field(default=100_000, metadata=_range(1))
     td_steps: int = field(default=0, metadata=_range(0))  # 0: Monte Carlo (to the game's end)
     prioritized: bool = False
     priority_alpha: float = field(default=1.0, metadata=_range(0.0))
@@ -141,10 +167,11 @@ class TrainingConfig:
 
 @dataclass(frozen=True)
 class EvaluationConfig:
-    """Periodic evaluation of two-player games during training, both seats, greedy search."""
+    """Periodic evaluation during training with greedy search: two-player games against an
+    opponent in both seats; single-agent games by their mean return over episodes."""
 
     opponent: str = "random"  # random, perfect (tictactoe), alphabeta:DEPTH, mcts:SIMS
-    games: int = field(default=0, metadata=_range(0))  # per seat; 0: no evaluation
+    games: int = field(default=0, metadata=_range(0))  # per seat, or episodes; 0: no evaluation
     interval_steps: int = field(default=1000, metadata=_range(1))
     num_simulations: int = field(default=0, metadata=_range(0))  # 0: the search config's
 

@@ -134,3 +134,53 @@ def tictactoe_optimal_move_rate(
         int(a) in info.optimal_moves for a, (_, info) in zip(result.action, positions, strict=True)
     ]
     return float(np.mean(good))
+
+
+def evaluate_episodes(
+    search: NetworkSearch,
+    game,
+    episodes: int,
+    rng: np.random.Generator,
+    num_simulations: int | None = None,
+) -> np.ndarray:
+    """Undiscounted returns [episodes] of greedy search (no noise) in a single-agent game.
+
+    The B games of `game` run in lockstep; a game that finishes starts another episode while
+    fewer than `episodes` have started, so every episode counted ran to its end (short ones are
+    not over-represented).
+    """
+    game.reset()
+    batch = game.num_envs
+    started = min(batch, episodes)
+    active = np.zeros(batch, bool)
+    active[:started] = True
+    totals = np.zeros(batch, np.float64)
+    returns: list[float] = []
+    while active.any():
+        legal = game.legal_mask()
+        actions = np.zeros(batch, np.int64)
+        rows = np.flatnonzero(active)
+        result = search.run(
+            game.observation()[rows],
+            legal[rows],
+            rng,
+            temperature=0.0,
+            add_noise=False,
+            num_simulations=num_simulations,
+        )
+        actions[rows] = result.action
+        reward, done = game.step(actions)
+        totals[rows] += reward[rows]
+        ended = np.flatnonzero(done & active)
+        returns += totals[ended].tolist()
+        totals[ended] = 0.0
+        again = np.zeros(batch, bool)
+        for i in ended:
+            if started < episodes:
+                again[i] = True
+                started += 1
+            else:
+                active[i] = False
+        if again.any():
+            game.reset(mask=again)
+    return np.asarray(returns[:episodes], np.float64)

@@ -60,6 +60,7 @@ def unrolled_loss(
     z, u, pi = tensor(batch.target_value), tensor(batch.target_reward), tensor(batch.target_policy)
     value_mask, policy_mask = tensor(batch.value_mask), tensor(batch.policy_mask)
     weight = tensor(batch.weight)
+    reward_mask = None if batch.reward_mask is None else tensor(batch.reward_mask)
     num_unroll = actions.shape[1]
 
     out = network.initial_inference(observation)
@@ -79,7 +80,10 @@ def unrolled_loss(
         value_loss = value_loss + step_scale * value_mask[:, k] * network.value_head.loss(
             value_logits, z[:, k]
         )
-        reward_loss = reward_loss + step_scale * network.reward_head.loss(reward_logits, u[:, k])
+        step_reward_loss = network.reward_head.loss(reward_logits, u[:, k])
+        if reward_mask is not None:
+            step_reward_loss = step_reward_loss * reward_mask[:, k]
+        reward_loss = reward_loss + step_scale * step_reward_loss
         policy_loss = policy_loss + step_scale * policy_mask[:, k] * policy_cross_entropy(
             policy_logits, pi[:, k]
         )

@@ -30,6 +30,7 @@ import numpy as np
 import torch
 
 import games
+from games.gym_env import is_gym_id
 from muzero import __version__
 from muzero.checkpoint import (
     latest_checkpoint,
@@ -37,7 +38,7 @@ from muzero.checkpoint import (
     save_checkpoint,
 )
 from muzero.config import ConfigError, RunConfig, load_config, to_toml
-from muzero.evaluate import evaluate_both_seats, make_opponent
+from muzero.evaluate import evaluate_both_seats, evaluate_episodes, make_opponent
 from muzero.inference import NetworkSearch
 from muzero.learner import Learner
 from muzero.networks import MuZeroNetwork
@@ -45,6 +46,7 @@ from muzero.replay.buffer import ReplayBuffer
 from muzero.replay.store import DirectoryTailer, GameWriter, load_directory
 from muzero.runtime import configure_torch
 from muzero.selfplay import SelfPlayActor
+from muzero.stacking import FrameStack, input_scale
 
 
 @dataclass
@@ -115,10 +117,47 @@ def default_run_dir(config: RunConfig) -> Path:
     return Path("runs") / f"{config.name}-{datetime.now():%Y%m%d-%H%M%S}"
 
 
+def game_options(config: RunConfig, evaluation: bool = False) -> dict:
+    """The keyword options of a gymnasium game from `[game]` (none for board games)."""
+    g = config.game
+    if not is_gym_id(g.name):
+        return {}
+    return {
+        "max_moves": g.max_moves,
+        "frame_skip": g.frame_skip,
+        "sticky_action_prob": g.sticky_action_prob,
+        "frame_size": g.frame_size,
+        "grayscale": g.grayscale,
+        "max_pool": g.max_pool,
+        # The paper's evaluation starts with random no-ops; a life is an episode only in training.
+        "noop_max": g.eval_noop_max if evaluation else 0,
+        "life_loss_terminal": g.life_loss_terminal and not evaluation,
+    }
+
+
+def make_game(
+    config: RunConfig, num_envs: int, seed: int, evaluation: bool = False
+) -> games.VectorGame:
+    """B copies of the configured game; observations are frame stacks when stack_frames > 1."""
+    game = games.make(
+        config.game.name, num_envs=num_envs, seed=seed, **game_options(config, evaluation)
+    )
+    if config.game.stack_frames > 1:
+        return FrameStack(game, config.game.stack_frames)
+    return game
+
+
 def build_network(config: RunConfig) -> tuple[MuZeroNetwork, games.VectorGame]:
     """The network for the configured game, and one single-copy game to read its shapes from."""
-    probe = games.make(config.game.name, num_envs=1, seed=config.seed)
-    return MuZeroNetwork(probe.observation_shape, probe.num_actions, config.network), probe
+    probe = make_game(config, num_envs=1, seed=config.seed)
+    scale = input_scale(
+        getattr(probe, "frame_shape", probe.observation_shape),
+        getattr(probe, "frame_dtype", probe.observation_dtype),
+        config.game.stack_frames,
+        probe.num_actions,
+    )
+    network = MuZeroNetwork(probe.observation_shape, probe.num_actions, config.network, scale)
+    return network, probe
 
 
 class MetricsLog:
@@ -195,12 +234,13 @@ def make_buffer(config: RunConfig, probe: games.VectorGame) -> ReplayBuffer:
     symmetries = probe.symmetries() if hasattr(probe, "symmetries") else None
     return ReplayBuffer(
         config.replay,
-        probe.observation_shape,
-        probe.observation_dtype,
+        getattr(probe, "frame_shape", probe.observation_shape),  # one frame per step
+        getattr(probe, "frame_dtype", probe.observation_dtype),
         probe.num_actions,
         config.game.discount,
         probe.num_players == 2,
         symmetries,
+        stack_frames=config.game.stack_frames,
     )
 
 
@@ -250,6 +290,9 @@ class TrainingSession:
         self.last_evaluation: dict[str, float] = {}
         self._evaluation = None
         self.games_seen = 0
+        self.frames = 0  # environment steps received (sampleable positions; x frame_skip for ALE)
+        self._frame_factor = config.game.frame_skip if config.game.name.startswith("ALE/") else 1
+        self.episode_returns: list[float] = []  # self-play returns since the last log line
         if resume:
             self._restore()
 
@@ -286,9 +329,12 @@ class TrainingSession:
         )
 
     def add_games(self, records) -> None:
-        """Put finished games into the buffer."""
+        """Put finished games (or sequences of unfinished episodes) into the buffer."""
         for record in records:
             self.buffer.add(record)
+            self.frames += (record.length - record.context - record.lookahead) * self._frame_factor
+            if np.isfinite(record.episode_return):
+                self.episode_returns.append(record.episode_return)
         self.games_seen += len(records)
 
     def can_train(self) -> bool:
@@ -308,9 +354,10 @@ class TrainingSession:
         e = self.config.evaluation
         if e.games <= 0 or self.learner.step % e.interval_steps != 0:
             return
+        if self.probe.num_players == 1:
+            self._evaluate_episodes()
+            return
         if self._evaluation is None:
-            if self.probe.num_players != 2:
-                return  # single-agent evaluation comes with `muzero evaluate`
             game = games.make(self.config.game.name, num_envs=e.games, seed=self.config.seed)
             opponent = make_opponent(e.opponent, self.config.game.name, self.config.seed)
             search = NetworkSearch(
@@ -327,6 +374,29 @@ class TrainingSession:
         self.metrics.log(
             self.learner.step, {**self.last_evaluation, "eval_opponent_games": e.games}
         )
+
+    def _evaluate_episodes(self) -> None:
+        """Single-agent games: mean return of `evaluation.games` greedy episodes."""
+        e = self.config.evaluation
+        if self._evaluation is None:
+            # At most 32 games in lockstep; more episodes run as those finish.
+            game = make_game(
+                self.config, min(e.games, 32), seed=self.config.seed + 10_000, evaluation=True
+            )
+            search = NetworkSearch(
+                self.network, self.config.search, self.config.game.discount, two_player=False,
+                device=self.config.device,
+            )  # fmt: skip
+            self._evaluation = (game, None, search)
+        game, _, search = self._evaluation
+        returns = evaluate_episodes(search, game, e.games, self.rng, e.num_simulations or None)
+        self.last_evaluation = {
+            "eval_mean_return": float(returns.mean()),
+            "eval_std_return": float(returns.std()),
+            "eval_min_return": float(returns.min()),
+            "eval_max_return": float(returns.max()),
+        }
+        self.metrics.log(self.learner.step, {**self.last_evaluation, "eval_episodes": e.games})
 
     def train_step(self) -> None:
         """Sample a batch, take one gradient step, checkpoint and log when due."""
@@ -345,13 +415,28 @@ class TrainingSession:
             return
         ev = self.last_evaluation
         shown = ""
-        if ev:
+        if "eval_mean_return" in ev:
+            shown = (
+                f" | eval return {ev['eval_mean_return']:.1f} "
+                f"(min {ev['eval_min_return']:.0f} max {ev['eval_max_return']:.0f})"
+            )
+        elif ev:
             shown = (
                 f" | vs {self.config.evaluation.opponent}: score {ev['eval_score']:.2f} (W/D/L "
                 f"first {ev['eval_first_wins']}/{ev['eval_first_draws']}/{ev['eval_first_losses']}"
                 f", second {ev['eval_second_wins']}/{ev['eval_second_draws']}/"
                 f"{ev['eval_second_losses']})"
             )
+        returns = {}
+        if self.probe.num_players == 1 and self.episode_returns:
+            returns = {
+                "selfplay_return": float(np.mean(self.episode_returns)),
+                "selfplay_episodes": len(self.episode_returns),
+            }
+            shown = f" | self-play return {returns['selfplay_return']:.1f}{shown}"
+            self.episode_returns = []
+        if self.probe.num_players == 1:
+            returns["frames"] = self.frames
         rates = self.progress.report(
             self.learner.step, self.games_seen, self.buffer.positions_added, self.losses, shown
         )
@@ -361,6 +446,7 @@ class TrainingSession:
                 **self.losses,
                 **rates,
                 **(extra or {}),
+                **returns,
                 "games": self.games_seen,
                 "positions": self.buffer.positions_added,
             },
@@ -385,8 +471,8 @@ def _start_actor(
     config: RunConfig, network: MuZeroNetwork, paths: RunPaths, seed: int, name: str
 ) -> tuple[SelfPlayActor, GameWriter]:
     """A self-play actor over `network` and the segment writer it sends its games to."""
-    two_player = games.make(config.game.name, num_envs=1).num_players == 2
-    game = games.make(config.game.name, num_envs=config.selfplay.games_per_actor, seed=seed)
+    game = make_game(config, config.selfplay.games_per_actor, seed=seed)
+    two_player = game.num_players == 2
     search = NetworkSearch(network, config.search, config.game.discount, two_player, config.device)
     actor = SelfPlayActor(game, search, config, np.random.default_rng(seed), name=name)
     writer = GameWriter(

@@ -10,4 +10,4 @@ pip=(.venv/bin/python -m pip --disable-pip-version-check -q)
 if ! .venv/bin/python -c "import torch" 2>/dev/null; then
   "${pip[@]}" install "torch==2.13.0" || "${pip[@]}" install "torch>=2.4"
 fi
-"${pip[@]}" install -e ".[dev,tensorboard]"
+"${pip[@]}" install -e ".[dev,tensorboard,atari]"

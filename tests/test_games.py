@@ -242,7 +242,7 @@ def test_make_registry() -> None:
     assert isinstance(games.make("connect_four", 2, backend="pettingzoo"), BoardVectorGame)
     assert ttt.observation_shape == (2, 3, 3) and ttt.num_actions == 9 and ttt.max_moves == 9
     with pytest.raises(
-        ValueError, match=r"known: chess, connect_four, go, tictactoe.*'connect_four'"
+        ValueError, match=r"known: .*chess, connect_four, go, tictactoe.*'connect_four'"
     ):
         games.make("connect4", 1)
     with pytest.raises(ValueError, match="did you mean 'tictactoe'"):

@@ -89,14 +89,57 @@ class _ConvHead(nn.Module):
         return self.fc(self.conv(x).flatten(1))
 
 
-class MuZeroNetwork(nn.Module):
-    """h, g and f for one game; the backbone is an MLP (vectors) or a residual tower (planes)."""
+class AtariDownsample(nn.Module):
+    """The paper's Atari front of h (FIDELITY 1.6): 96x96 -> 48 -> 24 -> 12 -> 6, 3x3 kernels.
 
-    def __init__(self, observation_shape: tuple[int, ...], num_actions: int, config: NetworkConfig):
+    conv stride 2 (c1 planes), n1 res blocks; conv stride 2 (c2), n2 blocks; avg-pool stride 2,
+    n3 blocks; avg-pool stride 2.
+    """
+
+    def __init__(self, in_channels: int, c1: int, c2: int, blocks: tuple[int, int, int]):
+        super().__init__()
+        n1, n2, n3 = blocks
+        self.net = nn.Sequential(
+            nn.Conv2d(in_channels, c1, 3, stride=2, padding=1, bias=False),
+            nn.BatchNorm2d(c1),
+            nn.ReLU(),
+            *[ResidualBlock(c1) for _ in range(n1)],
+            nn.Conv2d(c1, c2, 3, stride=2, padding=1, bias=False),
+            nn.BatchNorm2d(c2),
+            nn.ReLU(),
+            *[ResidualBlock(c2) for _ in range(n2)],
+            nn.AvgPool2d(3, stride=2, padding=1),
+            *[ResidualBlock(c2) for _ in range(n3)],
+            nn.AvgPool2d(3, stride=2, padding=1),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x [B, C, H, W] -> [B, c2, ceil(H/16), ceil(W/16)] (6x6 from 96x96)."""
+        return self.net(x)
+
+
+class MuZeroNetwork(nn.Module):
+    """h, g and f for one game; the backbone is an MLP (vectors), a residual tower (planes) or
+    the paper's Atari downsampling followed by a residual tower.
+
+    `input_scale` [C] multiplies the observation's channels first (1/255 for uint8 frames, 1/A
+    for action planes: see `muzero.stacking`); None leaves observations as they are.
+    """
+
+    def __init__(
+        self,
+        observation_shape: tuple[int, ...],
+        num_actions: int,
+        config: NetworkConfig,
+        input_scale=None,
+    ):
         super().__init__()
         self.observation_shape = tuple(observation_shape)
         self.num_actions = num_actions
         self.config = config
+        scale = None if input_scale is None else torch.as_tensor(input_scale, dtype=torch.float32)
+        # Not persistent: it follows from the config, and older checkpoints lack it.
+        self.register_buffer("input_scale", scale, persistent=False)
         self.value_head = ScalarHead(
             config.value_head, config.support_size, config.transform_epsilon
         )
@@ -106,15 +149,20 @@ class MuZeroNetwork(nn.Module):
         backbone = config.backbone
         if backbone == "auto":
             backbone = "resnet" if len(self.observation_shape) == 3 else "mlp"
-        if backbone == "resnet" and len(self.observation_shape) != 3:
+        if backbone in ("resnet", "atari", "conv") and len(self.observation_shape) != 3:
             raise ValueError(
-                f"network.backbone = 'resnet' needs [C, H, W] observations, got {observation_shape}"
+                f"network.backbone = {backbone!r} needs [C, H, W] observations, "
+                f"got {observation_shape}"
             )
         self.backbone = backbone
         if backbone == "mlp":
             self._build_mlp(config)
-        else:
+        elif backbone == "conv":
+            self._build_conv(config)
+        elif backbone == "resnet":
             self._build_resnet(config)
+        else:
+            self._build_atari(config)
 
     # -- construction --
 
@@ -128,8 +176,34 @@ class MuZeroNetwork(nn.Module):
         self.policy_net = _mlp([c.hidden_size, *width, self.num_actions])
         self.value_net = _mlp([c.hidden_size, *width, self.value_head.size])
 
-    def _build_resnet(self, c: NetworkConfig) -> None:
+    def _build_conv(self, c: NetworkConfig) -> None:
+        # MinAtar's DQN torso (Young & Tian 2019: one 3x3 conv of 16 planes, then fully
+        # connected) as h; g and f are the MLPs on the latent vector. ~5x cheaper on a CPU than
+        # a residual tower at 10x10.
         in_channels, height, width = self.observation_shape
+        self._build_mlp(c)
+        self.repr_net = nn.Sequential(
+            nn.Conv2d(in_channels, c.channels, 3, padding=1),
+            nn.ReLU(),
+            nn.Flatten(),
+            _mlp([c.channels * height * width, c.hidden_size, c.hidden_size]),
+        )
+
+    def _build_atari(self, c: NetworkConfig) -> None:
+        in_channels, height, width = self.observation_shape
+        down = AtariDownsample(in_channels, c.downsample_channels, c.channels, c.downsample_blocks)
+        with torch.no_grad():
+            _, _, h, w = down(torch.zeros(1, in_channels, height, width)).shape
+        self._build_resnet(c, (h, w))
+        # h = downsampling, then the tower (16 blocks in the paper) at 6x6.
+        self.repr_net = nn.Sequential(
+            down, *[ResidualBlock(c.channels) for _ in range(c.num_blocks)]
+        )
+
+    def _build_resnet(self, c: NetworkConfig, latent_hw: tuple[int, int] | None = None) -> None:
+        in_channels, height, width = self.observation_shape
+        if latent_hw is not None:
+            height, width = latent_hw
         area = height * width
         self.latent_shape = (c.channels, height, width)
         self.repr_net = _tower(in_channels, c.channels, c.num_blocks)
@@ -150,6 +224,8 @@ class MuZeroNetwork(nn.Module):
     def representation(self, observation: torch.Tensor) -> torch.Tensor:
         """h: observations [B, *observation_shape] -> hidden states [B, *latent_shape] in [0, 1]."""
         x = observation.float()
+        if self.input_scale is not None:
+            x = x * self.input_scale.view(-1, *([1] * (x.dim() - 2)))
         if self.backbone == "mlp":
             x = x.flatten(1)
         return scale_hidden_state(self.repr_net(x))
@@ -159,7 +235,7 @@ class MuZeroNetwork(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """g: (hidden [B, *latent], action [B]) -> (next hidden [B, *latent], reward [B, R])."""
         one_hot = nn.functional.one_hot(action.long(), self.num_actions).to(hidden.dtype)
-        if self.backbone == "mlp":
+        if hidden.dim() == 2:
             x = torch.cat([hidden, one_hot], dim=1)
         else:
             planes = one_hot[:, :, None, None].expand(-1, -1, *hidden.shape[2:])

@@ -3,7 +3,10 @@
 Positions of all games live in one set of flat arrays (position i belongs to game `game_of[i]`
 at step `step_of[i]`). The oldest games are evicted once more than `capacity` positions are held.
 Value targets are computed once when a game is added (they only depend on the stored rewards and
-search values), so sampling is pure gathering.
+search values), so sampling is pure gathering. One frame is held per step; with
+`stack_frames` S > 1 the network's input (S frames and S action planes) is assembled at sample
+time by `muzero.stacking`, exactly as the actor assembles it when acting. Records cut from
+unfinished episodes hold context and lookahead steps that are never sampled themselves.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import numpy as np
 from muzero.config import ReplayConfig
 from muzero.replay.records import GameRecord
 from muzero.replay.targets import n_step_values, ply_discount
+from muzero.stacking import stack_from_flat
 
 
 @dataclass
@@ -30,34 +34,53 @@ class Batch:
     policy_mask: np.ndarray  # [B, K+1] float32: 0 at absorbing states past the end
     weight: np.ndarray  # [B] float32 importance-sampling weights (1 when uniform)
     index: np.ndarray  # [B] int64 flat position indices, for priority updates
+    # [B, K+1] float32: 0 where u_{t+k} lies past the cut of a truncated record (unknown, not 0)
+    reward_mask: np.ndarray | None = None
 
 
 class _Growable:
     """A numpy array with amortised appends and removal from the front.
 
-    Removal only advances `start`; the live part is moved down once the dead prefix outgrows it,
-    so evicting a game costs O(1) amortised instead of a copy of the whole buffer.
+    Removal only advances `start`. When an append does not fit, the live part is moved down in
+    place if that frees enough room, else the array grows, but never past `limit` rows more than
+    it must: once the buffer is full the same array is reused, so resident memory stays flat
+    (about `limit` rows; `scripts/bench_replay_memory.py` measures it).
     """
 
-    def __init__(self, tail_shape: tuple[int, ...], dtype: np.dtype):
+    def __init__(self, tail_shape: tuple[int, ...], dtype: np.dtype, limit: int = 0):
         self.data = np.zeros((1024, *tail_shape), dtype=dtype)
         self.start = 0
         self.end = 0
+        self.limit = limit  # rows the array may grow to (0: no limit)
 
     @property
     def size(self) -> int:
         return self.end - self.start
 
+    def _compact(self) -> None:
+        # Forward copy in pieces no longer than the dead prefix: pieces never overlap, so numpy
+        # needs no temporary copy of the whole live part.
+        step = max(self.start, 1)
+        for i in range(0, self.size, step):
+            j = min(i + step, self.size)
+            self.data[i:j] = self.data[self.start + i : self.start + j]
+        self.start, self.end = 0, self.size
+
     def extend(self, values: np.ndarray) -> None:
         n = len(values)
         if self.end + n > len(self.data):
-            live = self.data[self.start : self.end]
-            capacity = (
-                len(self.data) if self.size + n <= len(self.data) // 2 else 2 * len(self.data)
-            )
-            grown = np.zeros((max(capacity, self.size + n), *self.data.shape[1:]), self.data.dtype)
-            grown[: self.size] = live
-            self.data, self.start, self.end = grown, 0, self.size
+            room = len(self.data) - (self.size + n)
+            if room >= len(self.data) // 8 or (
+                self.limit and len(self.data) >= self.limit and room >= 0
+            ):
+                self._compact()
+            else:
+                capacity = max(2 * len(self.data), self.size + n)
+                if self.limit:
+                    capacity = min(capacity, max(self.limit, self.size + n))
+                grown = np.zeros((capacity, *self.data.shape[1:]), self.data.dtype)
+                grown[: self.size] = self.data[self.start : self.end]
+                self.data, self.start, self.end = grown, 0, self.size
         self.data[self.end : self.end + n] = values
         self.end += n
 
@@ -81,8 +104,10 @@ class ReplayBuffer:
         discount: float,
         two_player: bool,
         symmetries: list[tuple[np.ndarray, np.ndarray]] | None = None,
+        stack_frames: int = 1,
     ):
         self.config = config
+        self.stack_frames = stack_frames
         # Gather indices per symmetry: where each new cell / action comes from.
         self._symmetries = [
             (np.argsort(cell_map), np.asarray(action_map), np.argsort(action_map))
@@ -90,7 +115,10 @@ class ReplayBuffer:
         ] if config.augment_symmetries else []  # fmt: skip
         self.num_actions = num_actions
         self.discount = ply_discount(discount, two_player)
-        self._obs = _Growable(tuple(observation_shape), np.dtype(observation_dtype))
+        # Frames dominate memory: cap their array at capacity plus a quarter (and one long
+        # sequence), so in-place compaction runs about every capacity/4 frames added.
+        limit = config.capacity + config.capacity // 4 + 1024
+        self._obs = _Growable(tuple(observation_shape), np.dtype(observation_dtype), limit)
         self._action = _Growable((), np.int64)
         self._reward = _Growable((), np.float32)
         self._value = _Growable((), np.float32)
@@ -98,6 +126,8 @@ class ReplayBuffer:
         self._priority = _Growable((), np.float64)
         self._steps_left = _Growable((), np.int64)  # T - t: positions left in the game from here
         self._terminated = _Growable((), np.bool_)
+        self._offset = _Growable((), np.int64)  # t: the step within its record
+        self._sampleable = _Growable((), np.bool_)  # False on context and lookahead steps
         self._game_lengths: list[int] = []
         self.games_added = 0
         self.positions_added = 0
@@ -122,15 +152,22 @@ class ReplayBuffer:
             self.discount,
             terminated=bool(game.terminated),
         )
+        sampleable = np.zeros(length, bool)
+        sampleable[game.context : length - game.lookahead] = True
+        if not sampleable.any():
+            return
         self._obs.extend(game.observations)
         self._action.extend(np.asarray(game.actions, np.int64))
         self._reward.extend(np.asarray(game.rewards, np.float32))
         self._value.extend(z)
         self._policy.extend(np.asarray(game.policy_targets, np.float32))
         # Priority |nu - z| at insertion (App. G); a small floor keeps every position sampleable.
-        self._priority.extend(np.abs(np.asarray(game.root_values, np.float64) - z) + 1e-6)
+        priority = np.abs(np.asarray(game.root_values, np.float64) - z) + 1e-6
+        self._priority.extend(np.where(sampleable, priority, 0.0))
         self._steps_left.extend(length - np.arange(length))
         self._terminated.extend(np.full(length, bool(game.terminated)))
+        self._offset.extend(np.arange(length))
+        self._sampleable.extend(sampleable)
         self._game_lengths.append(length)
         self.games_added += 1
         self.positions_added += length
@@ -150,6 +187,8 @@ class ReplayBuffer:
                 self._priority,
                 self._steps_left,
                 self._terminated,
+                self._offset,
+                self._sampleable,
             ):
                 array.drop_front(drop)
 
@@ -158,11 +197,20 @@ class ReplayBuffer:
     ) -> tuple[np.ndarray, np.ndarray]:
         n = len(self)
         if not self.config.prioritized:
-            return rng.integers(0, n, size=batch_size), np.ones(batch_size, np.float32)
+            # Uniform over sampleable positions: redraw the few that land on context/lookahead.
+            index = rng.integers(0, n, size=batch_size)
+            sampleable = self._sampleable.view
+            bad = np.flatnonzero(~sampleable[index])
+            while bad.size:
+                index[bad] = rng.integers(0, n, size=bad.size)
+                bad = bad[~sampleable[index[bad]]]
+            return index, np.ones(batch_size, np.float32)
         p = self._priority.view**self.config.priority_alpha
         p = p / p.sum()
         index = rng.choice(n, size=batch_size, p=p)
-        weight = (1.0 / (n * p[index])) ** self.config.priority_beta
+        # N counts sampleable positions: P(i) = 0 on the others.
+        count = int(self._sampleable.view.sum())
+        weight = (1.0 / (count * p[index])) ** self.config.priority_beta
         return index, (weight / weight.max()).astype(np.float32)
 
     def sample(self, batch_size: int, num_unroll_steps: int, rng: np.random.Generator) -> Batch:
@@ -188,7 +236,13 @@ class ReplayBuffer:
         action_inside = inside[:, :-1]
         random_actions = rng.integers(0, self.num_actions, size=action_inside.shape)
         actions = np.where(action_inside, self._action.view[pos[:, :-1]], random_actions)
-        observation = self._obs.view[index]
+        if self.stack_frames > 1:
+            observation = stack_from_flat(
+                self._obs.view, self._action.view, index, self._offset.view[index],
+                self.stack_frames,
+            )  # fmt: skip
+        else:
+            observation = self._obs.view[index]
         if self._symmetries:
             observation, actions, policy = self._augment(observation, actions, policy, rng)
         return Batch(
@@ -201,6 +255,7 @@ class ReplayBuffer:
             policy_mask=inside.astype(np.float32),
             weight=weight,
             index=index.astype(np.int64),
+            reward_mask=(reward_inside | terminated).astype(np.float32),
         )
 
     def _augment(
@@ -226,3 +281,11 @@ class ReplayBuffer:
     def update_priorities(self, index: np.ndarray, priority: np.ndarray) -> None:
         """Replace the priorities of positions `index` [B] (e.g. with |v_pred - z| after a step)."""
         self._priority.view[index] = np.abs(priority) + 1e-6
+
+    def resident_bytes(self) -> int:
+        """Bytes of the arrays behind the buffer (allocated, not only the live part)."""
+        arrays = (
+            self._obs, self._action, self._reward, self._value, self._policy, self._priority,
+            self._steps_left, self._terminated, self._offset, self._sampleable,
+        )  # fmt: skip
+        return sum(a.data.nbytes for a in arrays)

@@ -37,6 +37,15 @@ class GameRecord:
     checkpoint_step: int = 0  # learner step of the network that played it
     terminated: bool = True  # False: cut (truncated); value bootstraps continue past the end
     created: float = 0.0  # unix time when finished
+    # A sequence cut from an unfinished episode (FIDELITY 4.12): the first `context` steps are
+    # only history for frame stacks and the last `lookahead` steps only feed the targets of the
+    # steps before them; the buffer samples positions [context, T - lookahead). Whole games: 0, 0.
+    context: int = 0
+    lookahead: int = 0
+    episode_start: int = 0  # the episode step of this record's step 0
+    # Undiscounted return of the whole episode, on the record that ends it (NaN on the others
+    # and in older files): sequences make `outcome` a partial sum.
+    episode_return: float = float("nan")
 
     @property
     def length(self) -> int:
@@ -110,6 +119,10 @@ class GameRecord:
             raise ValueError(f"{where}: actions outside [0, {num_actions})")
         if steps and self.to_play.min() < 0:
             raise ValueError(f"{where}: to_play has a negative player index")
+        if self.context < 0 or self.lookahead < 0 or self.context + self.lookahead > steps:
+            raise ValueError(
+                f"{where}: context {self.context} + lookahead {self.lookahead} exceed {steps} steps"
+            )
         for name, kind in (("game_id", str), ("game", str)):
             if not isinstance(getattr(self, name), kind):
                 raise ValueError(f"{where}: {name} must be a str")

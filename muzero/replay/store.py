@@ -106,6 +106,10 @@ _GAME_SCHEMA = {
         "outcome": {"type": "number"},
         "created": {"type": "number"},
         "blocks": {"type": "integer", "description": "number of /arrays messages"},
+        "context": {"type": "integer", "description": "leading history-only steps"},
+        "lookahead": {"type": "integer", "description": "trailing target-only steps"},
+        "episode_start": {"type": "integer", "description": "episode step of step 0"},
+        "episode_return": {"type": ["number", "null"], "description": "on an episode's end"},
     },
     "required": ["format_version", "game_id", "length", "blocks"],
 }
@@ -162,6 +166,10 @@ def _json_number(x: float) -> str:
     return repr(x) if math.isfinite(x) else "null"
 
 
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
 def _game_summary(record: GameRecord, blocks: int) -> dict[str, Any]:
     return {
         "format_version": FORMAT_VERSION,
@@ -175,6 +183,10 @@ def _game_summary(record: GameRecord, blocks: int) -> dict[str, Any]:
         "outcome": record.outcome,
         "created": float(record.created),
         "blocks": blocks,
+        "context": int(record.context),
+        "lookahead": int(record.lookahead),
+        "episode_start": int(record.episode_start),
+        "episode_return": _finite_or_none(record.episode_return),
     }
 
 
@@ -584,6 +596,15 @@ class _Scanner:
                 checkpoint_step=int(summary.get("checkpoint_step", 0)),
                 terminated=bool(summary.get("terminated", True)),
                 created=float(summary.get("created", 0.0)),
+                # Absent in files written before sequences existed: whole games.
+                context=int(summary.get("context", 0)),
+                lookahead=int(summary.get("lookahead", 0)),
+                episode_start=int(summary.get("episode_start", 0)),
+                episode_return=float(
+                    summary["episode_return"]
+                    if summary.get("episode_return") is not None
+                    else "nan"
+                ),
             )
             game.validate()
         except (ValueError, KeyError, TypeError, IndexError) as e:

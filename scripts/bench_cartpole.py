@@ -1,0 +1,135 @@
+"""CartPole-v1 from scratch to the 500-step cap: wall time until 20 greedy episodes average 500.
+
+Trains with `muzero train CONFIG` (the README's command, asynchronous by default) in a fresh run
+directory for at most `--max-seconds`, with the run's own evaluation switched off so that it
+does not steal CPU from training. Afterwards every checkpoint, in order, plays `--episodes`
+episodes with greedy search (temperature 0, no noise); its time is its file's modification time
+minus the training start. The first checkpoint whose mean return is 500 gives `seconds_to_500`.
+
+Usage: python scripts/bench_cartpole.py [--config configs/cartpole.toml] [--max-seconds 300]
+           [--sync] [--set KEY=VALUE ...]
+The last line of output is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from muzero.checkpoint import load_checkpoint
+from muzero.config import load_config
+from muzero.evaluate import evaluate_episodes
+from muzero.inference import NetworkSearch
+from muzero.runtime import configure_torch
+from muzero.train import build_network, make_game
+
+TARGET = 500.0
+
+
+def reaches_cap(search: NetworkSearch, game, rng: np.random.Generator) -> tuple[bool, int]:
+    """Play one greedy episode in each of the B games; stop at the first that falls short.
+
+    A mean of 500 needs every episode at the cap, so one short episode decides; returns
+    (all reached 500, steps played).
+    """
+    game.reset()
+    for step in range(int(TARGET)):
+        result = search.run(game.observation(), game.legal_mask(), rng, 0.0, add_noise=False)
+        _, done = game.step(result.action)
+        if (done & ~game.truncated()).any():
+            return False, step + 1
+    return bool(game.is_over().all()), int(TARGET)
+
+
+def score_checkpoint(path: Path, config, episodes: int, seed: int, full: bool) -> dict:
+    """With `full`, mean/min/max return of `episodes` greedy episodes; else only whether all of
+    them reach the cap (stopping at the first that does not)."""
+    payload = load_checkpoint(path)
+    network, _ = build_network(config)
+    network.load_state_dict(payload["model"])
+    search = NetworkSearch(network, config.search, config.game.discount, two_player=False)
+    game = make_game(config, num_envs=episodes, seed=seed, evaluation=True)
+    rng = np.random.default_rng(seed)
+    row: dict = {"step": int(payload["step"])}
+    if full:
+        returns = evaluate_episodes(search, game, episodes, rng)
+        row |= {
+            "mean_return": float(returns.mean()),
+            "min_return": float(returns.min()),
+            "max_return": float(returns.max()),
+        }
+    else:
+        ok, steps = reaches_cap(search, game, rng)
+        row |= {"all_reach_500": ok, "steps_before_a_fall": steps}
+        if ok:
+            row["mean_return"] = TARGET
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", default="configs/cartpole.toml")
+    parser.add_argument("--max-seconds", type=float, default=300.0)
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--sync", action="store_true")
+    parser.add_argument("--run-dir", type=Path, default=None)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    args = parser.parse_args()
+    configure_torch()
+    run_dir = args.run_dir or Path(tempfile.mkdtemp(prefix="bench-cartpole-")) / "run"
+    command = [sys.executable, "-m", "muzero.cli", "train", args.config, "--run-dir", str(run_dir)]
+    command += ["--sync"] if args.sync else []
+    for item in ["evaluation.games=0", *args.set]:
+        command += ["--set", item]
+    print("running:", " ".join(command), file=sys.stderr)
+    start = time.time()
+    process = subprocess.Popen(command)
+    try:
+        process.wait(timeout=args.max_seconds)
+    except subprocess.TimeoutExpired:
+        (run_dir / "STOP").touch()  # the run's own clean stop: final checkpoint, files closed
+        process.wait(timeout=120)
+    train_seconds = time.time() - start
+    config = load_config(run_dir / "config.toml")
+    checkpoints = sorted(
+        (run_dir / "checkpoints").glob("checkpoint-*.pt"),
+        key=lambda p: int(p.stem.split("-")[-1]),
+    )
+    rows, hit = [], None
+    seed = config.seed + 12345
+    for path in checkpoints:
+        row = score_checkpoint(path, config, args.episodes, seed, full=False)
+        row["seconds"] = round(os.path.getmtime(path) - start, 1)
+        rows.append(row)
+        print(json.dumps(row), file=sys.stderr)
+        if row.get("all_reach_500"):
+            hit = row
+            break  # later checkpoints cannot change seconds_to_500
+    final = hit or {}
+    if hit is None and checkpoints:
+        final = score_checkpoint(checkpoints[-1], config, args.episodes, seed, full=True)
+        print(json.dumps(final), file=sys.stderr)
+    result = {
+        "config": config.name,
+        "mode": "sync" if args.sync else "async",
+        "train_seconds": round(train_seconds, 1),
+        "seconds_to_500": hit["seconds"] if hit else None,
+        "step_at_500": hit["step"] if hit else None,
+        "final_mean_return": final.get("mean_return"),
+        "final_step": final.get("step"),
+        "checkpoints_scored": len(rows),
+        "run_dir": str(run_dir),
+    }
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,134 @@
+"""Single-agent gymnasium adapters: VectorGame semantics, truncation, Atari preprocessing."""
+
+import numpy as np
+import pytest
+
+import games
+from games.gym_env import EnvSlot, GymnasiumGame
+
+
+def test_cartpole_semantics_frozen_reset_and_truncation():
+    game = games.make("CartPole-v1", 3, seed=0, max_moves=20)
+    assert game.observation_shape == (4,) and game.observation_dtype == np.float32
+    assert game.num_actions == 2 and game.num_players == 1 and game.max_moves == 20
+    assert (game.to_play() == 0).all() and game.legal_mask().all()
+    done_at = np.full(3, -1)
+    for t in range(20):
+        _, done = game.step(np.zeros(3, np.int64))  # always push left: falls in ~10 steps
+        done_at[done] = t
+    assert (done_at >= 0).all() and not game.truncated().any()  # fell over: terminated
+    frozen = game.observation()
+    reward, done = game.step(np.ones(3, np.int64))
+    assert not reward.any() and not done.any() and not game.legal_mask().any()
+    np.testing.assert_array_equal(game.observation(), frozen)
+    game.reset(np.array([True, False, False]))
+    assert game.legal_mask()[:, 0].tolist() == [True, False, False]
+    # Balancing by hand lasts past 20 steps: the cap is a truncation, not a terminal state.
+    game.reset()
+    for t in range(20):
+        obs = game.observation()
+        _, done = game.step((obs[:, 2] + 0.5 * obs[:, 3] > 0).astype(np.int64))
+        if t < 19:
+            assert not done.any()
+    assert done.all() and game.truncated().all()
+
+
+def test_minatar_observation():
+    game = games.make("MinAtar/Breakout-v0", 2, seed=0, sticky_action_prob=0.1)
+    assert game.observation_shape == (4, 10, 10) and game.observation_dtype == np.bool_
+    assert game.num_actions == 6  # v0: the full action set
+    game.step(np.array([0, 5]))
+    assert game.observation().shape == (2, 4, 10, 10)
+
+
+def test_atari_preprocessing_shape():
+    game = games.make("ALE/Breakout-v5", 1, seed=0)
+    assert game.observation_shape == (3, 96, 96) and game.observation_dtype == np.uint8
+    assert game.num_actions == 18 and game.max_moves == 27_000
+    small = games.make("ALE/Pong-v5", 1, frame_size=32, grayscale=True)
+    assert small.observation_shape == (1, 32, 32)
+
+
+def test_unknown_ids_list_known_ones():
+    with pytest.raises(ValueError, match="CartPole-v1.*MinAtar/Breakout-v0"):
+        games.make("CartPole-v9", 1)
+    with pytest.raises(ValueError, match="did you mean 'ALE/Breakout-v5'"):
+        games.make("ALE/Breakout-v4x", 1)
+
+
+class FakeEnv:
+    """Frame t is t everywhere; reward = action; 3 lives lost at frames 5, 10, 15; ends at 15."""
+
+    max_moves = 100
+
+    def __init__(self):
+        import gymnasium
+
+        self.t = 0
+        self.actions: list[int] = []
+        self.action_space = gymnasium.spaces.Discrete(3)
+
+    def reset(self, seed=None):
+        self.t = 0
+        return np.full((2, 2, 3), 0, np.uint8), {"lives": 3}
+
+    def step(self, action):
+        self.t += 1
+        self.actions.append(action)
+        lives = 3 - self.t // 5
+        frame = np.full((2, 2, 3), self.t, np.uint8)
+        return frame, float(action), self.t >= 15, False, {"lives": lives}
+
+
+def make_slot(**kwargs):
+    env = FakeEnv()
+    return env, EnvSlot(env, lambda o: o[0, 0, 0], np.random.default_rng(0), **kwargs)
+
+
+def test_frame_skip_sums_rewards_and_max_pools():
+    env, slot = make_slot(frame_skip=4, max_pool=True)
+    slot.reset(0)
+    frame, reward, terminal, truncated = slot.step(2)
+    assert env.actions == [2, 2, 2, 2] and reward == 8.0 and frame == 4
+    assert not terminal and not truncated
+
+
+def test_sticky_actions_repeat_the_previous_action():
+    env, slot = make_slot(frame_skip=2, sticky_action_prob=1.0)
+    slot.reset(0)
+    slot.step(3)
+    assert env.actions == [0, 0]  # always sticky: the action before the episode was 0
+    env, slot = make_slot(frame_skip=1, sticky_action_prob=0.5)
+    slot.reset(0)
+    for _ in range(14):
+        slot.step(1 - slot.previous_action)  # alternate; sticky frames repeat instead
+    repeats = sum(a == b for a, b in zip(env.actions[:-1], env.actions[1:], strict=True))
+    assert 2 <= repeats <= 12
+
+
+def test_noop_starts():
+    counts = set()
+    for seed in range(20):
+        env = FakeEnv()
+        slot = EnvSlot(env, lambda o: o[0, 0, 0], np.random.default_rng(seed), noop_max=4)
+        slot.reset(0)
+        assert set(env.actions) == {0}
+        counts.add(len(env.actions))
+    assert counts == {1, 2, 3, 4}
+
+
+def test_life_loss_terminal_continues_the_game():
+    env, slot = make_slot(frame_skip=1, life_loss_terminal=True)
+    slot.reset(0)
+    ends = [t for t in range(5) if slot.step(1)[2]]
+    assert ends == [4]  # frame 5: a life is lost
+    slot.reset(None)
+    assert env.t == 5  # continued, not reset
+    ends = [t for t in range(10) if slot.step(1)[2]]
+    assert ends == [4, 9]  # the next life, then the real end of the game
+    slot.reset(None)
+    assert env.t == 0  # a real reset after the game ended
+    game = GymnasiumGame("fake", 2, env_factory=FakeEnv, frame_skip=1, max_pool=False)
+    for _ in range(15):
+        _, done = game.step(np.ones(2, np.int64))
+    assert done.all() and not game.truncated().any()

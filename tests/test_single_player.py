@@ -1,0 +1,65 @@
+"""Single-agent training: discounted n-step targets, truncation, evaluation and a CartPole run."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from muzero.config import load_config
+from muzero.evaluate import evaluate_episodes
+from muzero.inference import NetworkSearch
+from muzero.replay.targets import n_step_values, ply_discount
+from muzero.train import build_network, make_game, run_training
+
+CARTPOLE = Path(__file__).parent.parent / "configs" / "cartpole.toml"
+
+
+def test_n_step_targets_paper_discount():
+    """z_t = sum_{i<n} g^i u_{t+1+i} + g^n nu_{t+n} with n = 2, g = 0.997 (FIDELITY 4.2)."""
+    rewards = np.array([1, 1, 1, 1], np.float32)
+    values = np.array([10, 20, 30, 40], np.float32)
+    g = ply_discount(0.997, two_player=False)
+    z = n_step_values(rewards, values, td_steps=2, discount=g, terminated=True)
+    np.testing.assert_allclose(z, [1 + g + g * g * 30, 1 + g + g * g * 40, 1 + g, 1], rtol=1e-6)
+    # Truncated (CartPole's 500-step cap): bootstrap from the last search value instead of 0.
+    z = n_step_values(rewards, values, td_steps=2, discount=g, terminated=False)
+    np.testing.assert_allclose(z[2:], [1 + g * 40, 40], rtol=1e-6)
+
+
+def test_evaluate_episodes_returns_one_value_per_episode():
+    config = load_config(CARTPOLE, ["search.num_simulations=2"])
+    network, _ = build_network(config)
+    search = NetworkSearch(network, config.search, config.game.discount, two_player=False)
+    game = make_game(config, 3, seed=0, evaluation=True)
+    returns = evaluate_episodes(search, game, 5, np.random.default_rng(0))
+    assert returns.shape == (5,) and (returns >= 1).all() and (returns <= 500).all()
+
+
+def test_cartpole_sync_run_lowers_the_loss_and_evaluates(tmp_path):
+    config = load_config(
+        CARTPOLE,
+        [
+            "training.training_steps=120",
+            "training.min_replay_positions=200",
+            "training.log_interval_seconds=0",
+            "training.checkpoint_interval=60",
+            "search.num_simulations=4",
+            "selfplay.games_per_actor=8",
+            "training.batch_size=32",
+            "evaluation.games=2",
+            "evaluation.interval_steps=120",
+            "evaluation.num_simulations=2",
+        ],
+    )
+    run_dir = tmp_path / "run"
+    try:
+        session = run_training(config, run_dir, sync=True)
+    finally:
+        # Training flushes denormals process-wide; hypothesis tests later in this worker need them.
+        torch.set_flush_denormal(False)
+    assert session.learner.step == 120
+    metrics = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    losses = [m["loss"] for m in metrics if "loss" in m]
+    assert np.mean(losses[-10:]) < 0.9 * np.mean(losses[:10])
+    assert any("eval_mean_return" in m for m in metrics)
