@@ -24,6 +24,7 @@ import torch
 import games
 from muzero.checkpoint import CheckpointError, checkpoint_config, load_checkpoint
 from muzero.config import ConfigError, RunConfig, SearchConfig
+from muzero.environment import build_network, make_game, observation_encoder
 from muzero.inference import NetworkSearch
 from muzero.networks import MuZeroNetwork
 
@@ -70,25 +71,26 @@ class Agent:
         self,
         network: MuZeroNetwork,
         config: RunConfig,
-        observation_shape: tuple[int, ...],
-        num_actions: int,
+        probe: games.VectorGame | None = None,
         step: int = 0,
         path: str | None = None,
         seed: int = 0,
     ) -> None:
-        """Wrap a network; `config` gives the game, discount and search settings."""
+        """Wrap a network; `config` gives the game, discount and search settings, `probe` (a
+        one-copy game from `make_game`, built when not given) the shapes and the encoder."""
+        probe = probe if probe is not None else make_game(config, 1, seed=config.seed)
         self.network = network.eval()
         self.config = config
         self.game = config.game.name
-        self.observation_shape = tuple(observation_shape)
-        self.num_actions = int(num_actions)
+        self.observation_shape = tuple(probe.observation_shape)
+        self.num_actions = int(probe.num_actions)
         self.step = int(step)
         self.path = path
-        self.two_player = games.num_players(self.game) == 2
+        self.two_player = probe.num_players == 2
         self.search = NetworkSearch(
             network, config.search, config.game.discount, self.two_player, config.device
         )
-        self.encoder = games.observation_encoder(self.game, self.observation_shape)
+        self.encoder = observation_encoder(config, probe)
         self.rng = np.random.default_rng(seed)
 
     @property
@@ -198,9 +200,15 @@ def agent_from_payload(
     obs_shape = tuple(int(x) for x in payload["observation_shape"])
     num_actions = int(payload["num_actions"])
     try:
-        network = MuZeroNetwork(obs_shape, num_actions, config.network)
+        # As training built it (input scaling for frames included), so the weights mean the same.
+        network, probe = build_network(config)
     except (ValueError, RuntimeError) as e:
         raise CheckpointError(f"{path}: its network config cannot be built ({e})") from None
+    if tuple(probe.observation_shape) != obs_shape or probe.num_actions != num_actions:
+        raise CheckpointError(
+            f"{path}: saved for observations {list(obs_shape)} and {num_actions} actions, but its "
+            f"config builds {list(probe.observation_shape)} and {probe.num_actions}"
+        )
     missing, unexpected, mismatched = _state_dict_diff(network, payload["model"])
     if missing or unexpected or mismatched:
         parts = []
@@ -215,7 +223,7 @@ def agent_from_payload(
             f"({config.network.backbone}): {'; '.join(parts)}"
         )
     network.load_state_dict(payload["model"])
-    return Agent(network, config, obs_shape, num_actions, payload.get("step", 0), path, seed)
+    return Agent(network, config, probe, payload.get("step", 0), path, seed)
 
 
 def _state_dict_diff(

@@ -36,14 +36,13 @@ def _is_checkpoint(spec: str) -> bool:
 def _evaluate(args: argparse.Namespace) -> int:
     import json
 
-    import games
     from muzero.agent import load_agent
     from muzero.evaluate import OpponentPlayer, SearchPlayer, evaluate_seats
     from muzero.runtime import configure_torch
 
     configure_torch()
     agent = load_agent(args.checkpoint, seed=args.seed)
-    if games.num_players(agent.game) == 1:
+    if not agent.two_player:
         return _evaluate_episodes(agent, args)
     me = SearchPlayer(agent.search, agent.name, args.num_simulations)
     if _is_checkpoint(args.opponent):

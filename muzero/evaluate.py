@@ -291,6 +291,63 @@ def tictactoe_optimal_move_rate(
     return float(np.mean(good))
 
 
+def evaluate_episodes(
+    search: NetworkSearch,
+    game,
+    episodes: int,
+    rng: np.random.Generator,
+    num_simulations: int | None = None,
+    raw_policy: bool = False,
+) -> np.ndarray:
+    """Undiscounted returns [episodes] of greedy search (no noise) in a single-agent game.
+
+    The B games of `game` run in lockstep; a game that finishes starts another episode while
+    fewer than `episodes` have started, so every episode counted ran to its end (short ones are
+    not over-represented). With `raw_policy` each move is the prediction network's most likely
+    legal action at the root, without search: the gap to the searched score is what planning adds.
+    """
+    game.reset()
+    batch = game.num_envs
+    started = min(batch, episodes)
+    active = np.zeros(batch, bool)
+    active[:started] = True
+    totals = np.zeros(batch, np.float64)
+    returns: list[float] = []
+    while active.any():
+        legal = game.legal_mask()
+        actions = np.zeros(batch, np.int64)
+        rows = np.flatnonzero(active)
+        observation = game.observation()[rows]
+        if raw_policy:
+            root, _ = search.root_inference(observation)
+            actions[rows] = np.where(legal[rows], root.prior_logits, -np.inf).argmax(1)
+        else:
+            result = search.run(
+                observation,
+                legal[rows],
+                rng,
+                temperature=0.0,
+                add_noise=False,
+                num_simulations=num_simulations,
+            )
+            actions[rows] = result.action
+        reward, done = game.step(actions)
+        totals[rows] += reward[rows]
+        ended = np.flatnonzero(done & active)
+        returns += totals[ended].tolist()
+        totals[ended] = 0.0
+        again = np.zeros(batch, bool)
+        for i in ended:
+            if started < episodes:
+                again[i] = True
+                started += 1
+            else:
+                active[i] = False
+        if again.any():
+            game.reset(mask=again)
+    return np.asarray(returns[:episodes], np.float64)
+
+
 def evaluate_agent_episodes(
     agent: Any,
     episodes: int,
@@ -298,33 +355,12 @@ def evaluate_agent_episodes(
     num_simulations: int | None = None,
     raw_policy: bool = False,
 ) -> np.ndarray:
-    """Undiscounted returns [N] of a single-agent game's episodes, played greedily in lockstep.
+    """Returns [N] of an Agent's greedy episodes in its single-agent game, as evaluation is set up
+    in its config (the paper's no-op starts for Atari); at most 32 episodes run in lockstep."""
+    from muzero.environment import make_game
 
-    With `raw_policy` the agent plays the prediction network's most likely legal action at the
-    root, without any search: the gap to the searched score is what planning adds.
-    """
-    env = games.make(agent.game, num_envs=episodes, seed=seed)
-    if env.num_players != 1:
-        raise ValueError(f"{agent.game} has {env.num_players} players; use evaluate_seats")
-    env.reset(seed=seed)
-    returns = np.zeros(episodes, np.float64)
-    live = np.ones(episodes, bool)
+    game = make_game(agent.config, min(episodes, 32), seed=seed, evaluation=True)
+    if game.num_players != 1:
+        raise ValueError(f"{agent.game} has {game.num_players} players; use evaluate_seats")
     rng = np.random.default_rng(seed)
-    while live.any():
-        legal = env.legal_mask()
-        actions = np.zeros(episodes, np.int64)
-        idx = np.flatnonzero(live)
-        obs = env.observation()[idx]
-        if raw_policy:
-            root, _ = agent.search.root_inference(obs)
-            logits = np.where(legal[idx], root.prior_logits, -np.inf)
-            actions[idx] = logits.argmax(1)
-        else:
-            result = agent.search.run(
-                obs, legal[idx], rng, 0.0, add_noise=False, num_simulations=num_simulations
-            )
-            actions[idx] = result.action
-        reward, done = env.step(actions)
-        returns[live] += reward[live]
-        live &= ~done
-    return returns
+    return evaluate_episodes(agent.search, game, episodes, rng, num_simulations, raw_policy)
