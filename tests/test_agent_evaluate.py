@@ -232,3 +232,60 @@ def test_cli_league_writes_a_plot(run_dir, capsys):
     assert {p["name"] for p in out["players"]} >= {"random", "checkpoint-00000200.pt"}
     assert main(["league", str(run_dir / "missing")]) == 2
     assert "no checkpoints/ folder" in capsys.readouterr().err
+
+
+CONFIGS = Path(__file__).parent.parent / "configs"
+
+
+def gym_checkpoint(tmp_path: Path, config_name: str, extra=()) -> Path:
+    from muzero.environment import build_network
+
+    config = load_config(CONFIGS / config_name, ["search.num_simulations=4", *extra])
+    network, probe = build_network(config)
+    return save_checkpoint(
+        tmp_path, network, None, 7, config, probe.observation_shape, probe.num_actions
+    )
+
+
+def test_agent_acts_on_raw_gymnasium_observations(tmp_path):
+    import gymnasium
+
+    agent = load_agent(gym_checkpoint(tmp_path, "cartpole.toml"))
+    env = gymnasium.make("CartPole-v1")
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):
+        obs, *_ = env.step(agent.act(obs))
+    assert not agent.two_player
+    returns = evaluate_agent_episodes_for_test(agent)
+    assert returns.shape == (3,) and (returns >= 1).all()
+
+
+def evaluate_agent_episodes_for_test(agent):
+    from muzero.evaluate import evaluate_agent_episodes
+
+    searched = evaluate_agent_episodes(agent, 3, seed=0)
+    raw = evaluate_agent_episodes(agent, 3, seed=0, raw_policy=True)
+    assert raw.shape == searched.shape
+    return searched
+
+
+def test_agent_history_matches_the_training_frame_stack(tmp_path):
+    from minatar.gym import register_envs  # noqa: F401  (the adapter registers on use)
+
+    from muzero.environment import make_game
+
+    path = gym_checkpoint(tmp_path, "minatar_breakout.toml", ["game.stack_frames=3"])
+    agent = load_agent(path)
+    game = make_game(agent.config, 1, seed=5)  # FrameStack over the MinAtar adapter
+    assert agent.observation_shape == game.observation_shape == (4 * 3 + 3, 10, 10)
+    rng = np.random.default_rng(0)
+    for step in range(6):
+        raw = np.moveaxis(game.frame()[0], 0, -1)  # as MinAtar's gymnasium env hands it out
+        mine = agent.encoder.encode(raw)
+        np.testing.assert_array_equal(mine, game.observation()[0], err_msg=f"step {step}")
+        action = int(rng.integers(game.num_actions))
+        agent.encoder.record_action(action)
+        game.step(np.array([action]))
+    agent.reset()
+    first = agent.encoder.encode(np.moveaxis(game.frame()[0], 0, -1))
+    assert first[: 4 * 2].sum() == 0 and first[-3:].sum() == 0, "a new episode has no history"
