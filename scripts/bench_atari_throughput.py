@@ -21,14 +21,12 @@ from __future__ import annotations
 import argparse
 import json
 import resource
-import subprocess
 import sys
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
+from benchlib import train_for
 
 from muzero.config import load_config
 from muzero.inference import NetworkSearch
@@ -87,20 +85,12 @@ def measure(config, device: str, moves: int, steps: int) -> dict:
 
 def end_to_end(seconds: float) -> dict:
     """A short sync run of atari_small on Breakout: did it write replay and checkpoints?"""
-    run_dir = Path(tempfile.mkdtemp(prefix="bench-atari-e2e-")) / "run"
-    command = [
-        sys.executable, "-m", "muzero.cli", "train", "configs/atari_small.toml", "--sync",
-        "--run-dir", str(run_dir), "--set", "training.min_replay_positions=200",
-        "--set", "training.checkpoint_interval=20", "--set", "selfplay.games_per_actor=4",
-        "--set", "selfplay.sequence_length=50", "--set", "training.train_ratio=0.1",
-        "--set", "evaluation.games=0",
+    overrides = [
+        "training.min_replay_positions=200", "training.checkpoint_interval=20",
+        "selfplay.games_per_actor=4", "selfplay.sequence_length=50", "training.train_ratio=0.1",
+        "evaluation.games=0",
     ]  # fmt: skip
-    process = subprocess.Popen(command)
-    try:
-        process.wait(timeout=seconds)
-    except subprocess.TimeoutExpired:
-        (run_dir / "STOP").touch()
-        process.wait(timeout=120)
+    run_dir, _, _ = train_for("configs/atari_small.toml", seconds, None, True, overrides)
     records, warnings = load_directory(run_dir / "replay")
     metrics = [json.loads(x) for x in (run_dir / "metrics.jsonl").read_text().splitlines()]
     steps = max((m["step"] for m in metrics), default=0)

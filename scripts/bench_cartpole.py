@@ -16,13 +16,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
-import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from benchlib import train_for
 
 from muzero.checkpoint import load_checkpoint
 from muzero.config import load_config
@@ -84,20 +82,9 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
     configure_torch()
-    run_dir = args.run_dir or Path(tempfile.mkdtemp(prefix="bench-cartpole-")) / "run"
-    command = [sys.executable, "-m", "muzero.cli", "train", args.config, "--run-dir", str(run_dir)]
-    command += ["--sync"] if args.sync else []
-    for item in ["evaluation.games=0", *args.set]:
-        command += ["--set", item]
-    print("running:", " ".join(command), file=sys.stderr)
-    start = time.time()
-    process = subprocess.Popen(command)
-    try:
-        process.wait(timeout=args.max_seconds)
-    except subprocess.TimeoutExpired:
-        (run_dir / "STOP").touch()  # the run's own clean stop: final checkpoint, files closed
-        process.wait(timeout=120)
-    train_seconds = time.time() - start
+    run_dir, start, train_seconds = train_for(
+        args.config, args.max_seconds, args.run_dir, args.sync, ["evaluation.games=0", *args.set]
+    )
     config = load_config(run_dir / "config.toml")
     checkpoints = sorted(
         (run_dir / "checkpoints").glob("checkpoint-*.pt"),

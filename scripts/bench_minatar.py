@@ -20,13 +20,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
-import sys
-import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from benchlib import train_for
 
 from muzero.checkpoint import latest_checkpoint, load_checkpoint
 from muzero.config import load_config
@@ -105,20 +102,13 @@ def main() -> None:
     args = parser.parse_args()
     configure_torch()
     config_path = args.config or f"configs/minatar_{args.game}.toml"
-    run_dir = args.run_dir or Path(tempfile.mkdtemp(prefix=f"bench-minatar-{args.game}-")) / "run"
-    command = [sys.executable, "-m", "muzero.cli", "train", config_path, "--run-dir", str(run_dir)]
-    command += ["--sync"] if args.sync else []
-    for item in ["training.log_interval_seconds=10", *args.set]:
-        command += ["--set", item]
-    print("running:", " ".join(command), file=sys.stderr)
-    start = time.time()
-    process = subprocess.Popen(command)
-    try:
-        process.wait(timeout=args.minutes * 60)
-    except subprocess.TimeoutExpired:
-        (run_dir / "STOP").touch()
-        process.wait(timeout=180)
-    train_seconds = time.time() - start
+    run_dir, start, train_seconds = train_for(
+        config_path,
+        args.minutes * 60,
+        args.run_dir,
+        args.sync,
+        ["training.log_interval_seconds=10", *args.set],
+    )
     points = curve(run_dir, start)
     for p in points:
         print(json.dumps(p))
