@@ -56,8 +56,10 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
     configure_torch()
+    # The run's own evaluation is off: this script scores every checkpoint afterwards, and
+    # evaluating inside the learner process would take CPU from training.
     run_dir, start, train_seconds = train_for(
-        args.config, args.max_seconds, args.run_dir, args.sync, args.set
+        args.config, args.max_seconds, args.run_dir, args.sync, ["evaluation.games=0", *args.set]
     )
     config = load_config(run_dir / "config.toml")
     seconds_to_perfect = None
