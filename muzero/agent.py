@@ -154,15 +154,17 @@ class Agent:
                 f"observation shape {tuple(observation.shape[1:])} does not match the network's "
                 f"{self.observation_shape}"
             )
-        result = self.search.run(
-            observation,
+        # One h+f call gives both the prior shown and the search's root.
+        root, hidden = self.search.root_inference(observation)
+        result = self.search.search_from_root(
+            root,
+            hidden,
             legal_mask,
             self.rng,
             temperature=0.0,
             add_noise=False,
             num_simulations=num_simulations,
         )
-        root, _ = self.search.root_inference(observation)
         logits = np.where(legal_mask, root.prior_logits, -np.inf)
         prior = np.exp(logits - logits.max(1, keepdims=True))
         prior /= prior.sum(1, keepdims=True)

@@ -72,10 +72,26 @@ class NetworkSearch:
         num_simulations: int | None = None,
     ) -> SearchResult:
         """Search from observations [B, *obs_shape] with legal actions [B, A]."""
+        root, hidden = self.root_inference(observation)
+        return self.search_from_root(
+            root, hidden, legal_mask, rng, temperature, add_noise, num_simulations
+        )
+
+    @torch.inference_mode()
+    def search_from_root(
+        self,
+        root: RootInference,
+        hidden: torch.Tensor,
+        legal_mask: np.ndarray,
+        rng: np.random.Generator,
+        temperature: float | np.ndarray = 1.0,
+        add_noise: bool = True,
+        num_simulations: int | None = None,
+    ) -> SearchResult:
+        """Search from root outputs and hidden states [B, *latent] that `root_inference` gave."""
         config = self.config
         if num_simulations is not None and num_simulations != config.num_simulations:
             config = replace(config, num_simulations=num_simulations)
-        root, hidden = self.root_inference(observation)
         batch = hidden.shape[0]
         shape = (batch, config.num_simulations + 1, *hidden.shape[1:])
         if self._hidden is None or self._hidden.shape != shape:
