@@ -20,7 +20,6 @@ __all__ = [
     "ObservationEncoder",
     "VectorGame",
     "make",
-    "num_players",
     "observation_encoder",
 ]
 
@@ -69,13 +68,6 @@ def make(
     from games.pettingzoo_board import PettingZooBoardGame
 
     return PettingZooBoardGame(name, num_envs, seed=seed, **env_kwargs)
-
-
-def num_players(name: str) -> int:
-    """How many players `name` has (2 for the board games, 1 for single-agent envs)."""
-    if name in GAMES:
-        return 2
-    return make(name, num_envs=1).num_players
 
 
 def observation_encoder(name: str, observation_shape: tuple[int, ...]) -> ObservationEncoder:
