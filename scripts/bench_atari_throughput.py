@@ -29,12 +29,13 @@ import torch
 from benchlib import train_for
 
 from muzero.config import load_config
+from muzero.environment import build_network, make_game
 from muzero.inference import NetworkSearch
 from muzero.learner import Learner
 from muzero.replay.store import load_directory
 from muzero.runtime import configure_torch
 from muzero.selfplay import SelfPlayActor
-from muzero.train import build_network, make_buffer, make_game
+from muzero.train import make_buffer
 
 
 def measure(config, device: str, moves: int, steps: int) -> dict:

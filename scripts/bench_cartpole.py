@@ -24,10 +24,10 @@ from benchlib import train_for
 
 from muzero.checkpoint import load_checkpoint
 from muzero.config import load_config
+from muzero.environment import build_network, make_game
 from muzero.evaluate import evaluate_episodes
 from muzero.inference import NetworkSearch
 from muzero.runtime import configure_torch
-from muzero.train import build_network, make_game
 
 TARGET = 500.0
 

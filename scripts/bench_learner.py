@@ -15,10 +15,11 @@ import numpy as np
 
 import games
 from muzero.config import load_config
+from muzero.environment import build_network
 from muzero.learner import Learner
 from muzero.replay.records import GameRecord
 from muzero.runtime import configure_torch
-from muzero.train import build_network, make_buffer
+from muzero.train import make_buffer
 
 
 def random_games(game_name: str, num_games: int, seed: int) -> list[GameRecord]:

@@ -27,10 +27,10 @@ from benchlib import train_for
 
 from muzero.checkpoint import latest_checkpoint, load_checkpoint
 from muzero.config import load_config
+from muzero.environment import build_network, make_game
 from muzero.evaluate import evaluate_episodes
 from muzero.inference import NetworkSearch
 from muzero.runtime import configure_torch
-from muzero.train import build_network, make_game
 
 GAMES = ("breakout", "asterix", "freeway", "seaquest", "space_invaders")
 DQN_5M = {"breakout": 10, "asterix": 17, "freeway": 50, "seaquest": 20, "space_invaders": 44}

@@ -24,10 +24,10 @@ from benchlib import checkpoints_with_times, train_for
 
 from muzero.checkpoint import load_checkpoint
 from muzero.config import load_config
+from muzero.environment import build_network
 from muzero.evaluate import evaluate_both_seats, tictactoe_optimal_move_rate
 from muzero.inference import NetworkSearch
 from muzero.runtime import configure_torch
-from muzero.train import build_network
 
 
 def score_checkpoint(path: Path, config, games_per_seat: int, seed: int) -> dict:

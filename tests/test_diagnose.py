@@ -13,10 +13,10 @@ from replay_fixtures import X_WINS, tictactoe_game, write_run
 from muzero.checkpoint import CheckpointError, save_checkpoint
 from muzero.cli import main
 from muzero.config import load_config
+from muzero.environment import build_network
 from muzero.networks.network import NetworkOutput
 from muzero.replay.diagnose import diagnose, format_diagnosis, load_model, plot_errors
 from muzero.replay.records import GameRecord
-from muzero.train import build_network
 
 CONFIG = Path(__file__).parent.parent / "configs" / "tictactoe.toml"
 nan = np.nan

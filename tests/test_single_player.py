@@ -7,10 +7,11 @@ import numpy as np
 import torch
 
 from muzero.config import load_config
+from muzero.environment import build_network, make_game
 from muzero.evaluate import evaluate_episodes
 from muzero.inference import NetworkSearch
 from muzero.replay.targets import n_step_values, ply_discount
-from muzero.train import build_network, make_game, run_training
+from muzero.train import run_training
 
 CARTPOLE = Path(__file__).parent.parent / "configs" / "cartpole.toml"
 

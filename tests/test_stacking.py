@@ -3,12 +3,13 @@
 import numpy as np
 
 from muzero.config import ReplayConfig, load_config
+from muzero.environment import build_network, make_game
 from muzero.inference import NetworkSearch
 from muzero.replay.buffer import ReplayBuffer
 from muzero.replay.records import GameRecord
 from muzero.selfplay import SelfPlayActor
 from muzero.stacking import FrameStack, assemble, input_scale, stack_from_flat, stacked_shape
-from muzero.train import build_network, make_buffer, make_game
+from muzero.train import make_buffer
 
 
 def test_golden_stack():
