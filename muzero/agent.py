@@ -23,7 +23,7 @@ import torch
 
 import games
 from muzero.checkpoint import CheckpointError, checkpoint_config, load_checkpoint
-from muzero.config import ConfigError, RunConfig, SearchConfig
+from muzero.config import ConfigError, RunConfig, SearchConfig, from_dict, to_dict
 from muzero.environment import build_network, make_game, observation_encoder
 from muzero.inference import NetworkSearch
 from muzero.networks import MuZeroNetwork
@@ -58,8 +58,6 @@ def _check_overrides(search: SearchConfig, overrides: dict[str, Any]) -> SearchC
         raise ConfigError(
             f"unknown search setting(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}"
         )
-    from muzero.config import from_dict, to_dict
-
     merged = {**to_dict(search), **overrides}
     return from_dict({"search": merged}, "search overrides").search
 
