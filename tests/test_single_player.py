@@ -4,7 +4,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from muzero.config import load_config
 from muzero.environment import build_network, make_game
@@ -54,11 +53,7 @@ def test_cartpole_sync_run_lowers_the_loss_and_evaluates(tmp_path):
         ],
     )
     run_dir = tmp_path / "run"
-    try:
-        session = run_training(config, run_dir, sync=True)
-    finally:
-        # Training flushes denormals process-wide; hypothesis tests later in this worker need them.
-        torch.set_flush_denormal(False)
+    session = run_training(config, run_dir, sync=True)
     assert session.learner.step == 120
     metrics = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     losses = [m["loss"] for m in metrics if "loss" in m]
