@@ -47,6 +47,10 @@ class LossOutput:
     priority: np.ndarray  # [B] |v^0 - z_t|, for refreshing priorities
 
 
+def _has_batch_norm(module: torch.nn.Module) -> bool:
+    return any(isinstance(m, torch.nn.modules.batchnorm._BatchNorm) for m in module.modules())
+
+
 def unrolled_loss(
     network: MuZeroNetwork, batch: Batch, config: TrainingConfig, device: torch.device | str = "cpu"
 ) -> LossOutput:
@@ -56,37 +60,50 @@ def unrolled_loss(
         return torch.as_tensor(a, device=device)
 
     observation = tensor(batch.observation)
-    actions = tensor(batch.actions)
-    z, u, pi = tensor(batch.target_value), tensor(batch.target_reward), tensor(batch.target_policy)
-    value_mask, policy_mask = tensor(batch.value_mask), tensor(batch.policy_mask)
+    actions = tensor(batch.actions)  # [B, K]
+    # Targets and masks are [B, K + 1]; the losses below are computed on [K + 1, B].
+    z, u, pi = tensor(batch.target_value).T, tensor(batch.target_reward).T, batch.target_policy
+    pi = tensor(pi).transpose(0, 1)  # [K + 1, B, A]
+    value_mask, policy_mask = tensor(batch.value_mask).T, tensor(batch.policy_mask).T
     weight = tensor(batch.weight)
-    reward_mask = None if batch.reward_mask is None else tensor(batch.reward_mask)
     num_unroll = actions.shape[1]
 
-    out = network.initial_inference(observation)
-    value_loss = network.value_head.loss(out.value_logits, z[:, 0]) * value_mask[:, 0]
-    policy_loss = policy_cross_entropy(out.policy_logits, pi[:, 0]) * policy_mask[:, 0]
-    reward_loss = torch.zeros_like(value_loss)  # no reward loss at k = 0 (FIDELITY 4.3)
-    priority = (out.value.detach() - z[:, 0]).abs().cpu().numpy()
-
-    hidden = out.hidden
-    step_scale = 1.0 / max(num_unroll, 1)
+    hidden = network.representation(observation)
+    hiddens, reward_logits = [hidden], []
     for k in range(1, num_unroll + 1):
         if k > 1:
             # Halve the gradient entering this dynamics step; step k-1's heads saw it unscaled.
             hidden = scale_gradient(hidden, 0.5)
-        hidden, reward_logits = network.dynamics(hidden, actions[:, k - 1])
-        policy_logits, value_logits = network.prediction(hidden)
-        value_loss = value_loss + step_scale * value_mask[:, k] * network.value_head.loss(
-            value_logits, z[:, k]
-        )
-        step_reward_loss = network.reward_head.loss(reward_logits, u[:, k])
-        if reward_mask is not None:
-            step_reward_loss = step_reward_loss * reward_mask[:, k]
-        reward_loss = reward_loss + step_scale * step_reward_loss
-        policy_loss = policy_loss + step_scale * policy_mask[:, k] * policy_cross_entropy(
-            policy_logits, pi[:, k]
-        )
+        hidden, step_reward_logits = network.dynamics(hidden, actions[:, k - 1])
+        hiddens.append(hidden)
+        reward_logits.append(step_reward_logits)
+
+    # f does not feed the unroll, so it can run once over all K + 1 states: a third of the
+    # small-op overhead on tic-tac-toe. Batch norm would then pool its statistics over unroll
+    # depths, so a network with batch norm keeps one call per step, as the paper does.
+    if _has_batch_norm(network):
+        heads = [network.prediction(h) for h in hiddens]
+        policy_logits = torch.stack([p for p, _ in heads])
+        value_logits = torch.stack([v for _, v in heads])
+    else:
+        policy_logits, value_logits = network.prediction(torch.stack(hiddens).flatten(0, 1))
+        policy_logits = policy_logits.unflatten(0, (num_unroll + 1, -1))  # [K + 1, B, A]
+        value_logits = value_logits.unflatten(0, (num_unroll + 1, -1))  # [K + 1, B, V]
+
+    # s_0 = 1 for the initial inference, s_k = 1/K for each recurrent step.
+    step_scale = torch.full((num_unroll + 1, 1), 1.0 / max(num_unroll, 1), device=device)
+    step_scale[0] = 1.0
+    value_loss = (step_scale * value_mask * network.value_head.loss(value_logits, z)).sum(0)
+    policy_loss = (step_scale * policy_mask * policy_cross_entropy(policy_logits, pi)).sum(0)
+    if num_unroll > 0:  # no reward loss at k = 0 (FIDELITY 4.3)
+        step_reward_loss = network.reward_head.loss(torch.stack(reward_logits), u[1:])
+        if batch.reward_mask is not None:
+            step_reward_loss = step_reward_loss * tensor(batch.reward_mask).T[1:]
+        reward_loss = (step_scale[1:] * step_reward_loss).sum(0)
+    else:
+        reward_loss = torch.zeros_like(value_loss)
+    value_0 = network.value_head.to_scalar(value_logits[0].detach())
+    priority = (value_0 - z[0]).abs().cpu().numpy()
 
     def reduce(per_sample: torch.Tensor) -> torch.Tensor:
         return (per_sample * weight).mean()
@@ -122,11 +139,18 @@ def make_optimizer(network: MuZeroNetwork, config: TrainingConfig) -> torch.opti
             weight_decay=config.weight_decay,
             foreach=True,
         )
-    # foreach: one batched update over all parameters instead of a Python loop over tensors.
-    return torch.optim.Adam(
-        network.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay,
-        foreach=True,
-    )  # fmt: skip
+    params = list(network.parameters())
+    try:
+        # One fused kernel for the whole update: 8-10% more tic-tac-toe training steps per
+        # second on CPU than foreach (bench_learner, 2-core machine).
+        return torch.optim.Adam(
+            params, lr=config.learning_rate, weight_decay=config.weight_decay, fused=True
+        )
+    except (RuntimeError, TypeError, ValueError):
+        # A torch or device without a fused Adam: one batched update over all parameters.
+        return torch.optim.Adam(
+            params, lr=config.learning_rate, weight_decay=config.weight_decay, foreach=True
+        )
 
 
 class Learner:

@@ -24,13 +24,8 @@ class LinearModel(nn.Module):
         self.value_head = ScalarHead("scalar", 1, 0.001)
         self.reward_head = ScalarHead("scalar", 1, 0.001)
 
-    def initial_inference(self, obs):
-        hidden = self.a * obs.float()
-        out = type("Out", (), {})()
-        out.hidden, out.value_logits = hidden, self.c * hidden
-        out.value = torch.tanh(out.value_logits[:, 0])
-        out.policy_logits = torch.zeros(obs.shape[0], 2)
-        return out
+    def representation(self, obs):
+        return self.a * obs.float()
 
     def dynamics(self, hidden, action):
         nxt = hidden + self.b
@@ -139,3 +134,27 @@ def test_non_finite_loss_stops_with_a_clear_message():
     batch.target_value[0, 0] = np.nan
     with pytest.raises(NonFiniteLossError, match="non-finite loss at training step 0"):
         Learner(network, TrainingConfig(num_unroll_steps=K)).train_step(batch)
+
+
+def test_one_prediction_call_matches_one_call_per_step(monkeypatch):
+    """Without batch norm f runs once over all K + 1 states: same loss, same gradients."""
+    torch.manual_seed(0)
+    network = MuZeroNetwork(
+        (2, 3, 3), 9, NetworkConfig(backbone="mlp", value_head="categorical", support_size=5)
+    )
+    config = TrainingConfig(num_unroll_steps=K)
+    results = []
+    for batch_norm in (False, True):
+        monkeypatch.setattr("muzero.learner._has_batch_norm", lambda _module, bn=batch_norm: bn)
+        network.zero_grad()
+        loss = unrolled_loss(network, real_batch(), config)
+        loss.total.backward()
+        grads = torch.cat([p.grad.flatten() for p in network.parameters()])
+        results.append((loss, grads))
+    (batched, batched_grads), (per_step, per_step_grads) = results
+    assert batched.total.item() == pytest.approx(per_step.total.item(), rel=1e-6)
+    assert (batched.value, batched.reward, batched.policy) == pytest.approx(
+        (per_step.value, per_step.reward, per_step.policy), rel=1e-6
+    )
+    np.testing.assert_allclose(batched.priority, per_step.priority, rtol=1e-6)
+    torch.testing.assert_close(batched_grads, per_step_grads, rtol=1e-5, atol=1e-6)

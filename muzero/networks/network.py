@@ -33,8 +33,7 @@ class NetworkOutput(NamedTuple):
 def scale_hidden_state(s: torch.Tensor) -> torch.Tensor:
     """Min-max scale each sample of s [B, ...] to [0, 1] over all its elements."""
     flat = s.flatten(1)
-    lo = flat.min(dim=1, keepdim=True).values
-    hi = flat.max(dim=1, keepdim=True).values
+    lo, hi = torch.aminmax(flat, dim=1, keepdim=True)
     return ((flat - lo) / (hi - lo).clamp_min(1e-5)).view_as(s)
 
 
