@@ -106,6 +106,7 @@ class SelfPlayActor:
         self._legal = np.zeros((batch, width, actions), bool)
         self._value = np.zeros((batch, width), np.float32)
         self._policy = np.zeros((batch, width, actions), np.float32)
+        self._explored = np.zeros((batch, width), np.bool_)
         self._move = np.zeros(batch, np.int64)  # steps held in the window
         self._episode_step = np.zeros(batch, np.int64)  # steps since the episode started
         self._window_context = np.zeros(batch, np.int64)  # leading context steps in the window
@@ -139,6 +140,7 @@ class SelfPlayActor:
         self._legal[rows, t] = legal
         self._value[rows, t] = result.root_value
         self._policy[rows, t] = result.policy_target
+        self._explored[rows, t] = action != result.action
         self._return += reward
         self._move += 1
         self._episode_step += 1
@@ -175,7 +177,7 @@ class SelfPlayActor:
         keep = min(self.context + self.lookahead, self.width)
         for array in (
             self._obs, self._action, self._reward, self._to_play, self._legal, self._value,
-            self._policy,
+            self._policy, self._explored,
         ):  # fmt: skip
             array[b, :keep] = array[b, self.width - keep : self.width].copy()
         self._move[b] = keep
@@ -201,6 +203,7 @@ class SelfPlayActor:
             context=int(self._window_context[b]),
             lookahead=lookahead,
             episode_start=int(self._episode_step[b]) - n,
+            explored=self._explored[b, :n].copy() if self._explored[b, :n].any() else None,
         )
 
     def play_games(self, num_games: int) -> list[GameRecord]:

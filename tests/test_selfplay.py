@@ -2,7 +2,10 @@
 
 import numpy as np
 
-from muzero.selfplay import explore
+from muzero.config import load_config
+from muzero.environment import build_network, make_game
+from muzero.inference import NetworkSearch
+from muzero.selfplay import SelfPlayActor, explore
 
 
 def test_explore_off_keeps_the_search_actions():
@@ -30,3 +33,30 @@ def test_explore_swaps_about_the_given_share():
     legal[:, 1] = True
     out = explore(np.zeros(10000, np.int64), legal, 0.1, rng)
     assert abs(out.mean() - 0.1) < 0.015
+
+
+def test_actor_marks_the_random_moves_that_replaced_the_search_move():
+    records = {}
+    for probability in (0.0, 0.5):
+        config = load_config(
+            "configs/tictactoe.toml",
+            [
+                "selfplay.games_per_actor=16",
+                "search.num_simulations=2",
+                f"selfplay.random_move_probability={probability}",
+            ],
+        )
+        network, _ = build_network(config)
+        search = NetworkSearch(network, config.search, 1.0, two_player=True)
+        actor = SelfPlayActor(
+            make_game(config, 16, seed=0), search, config, np.random.default_rng(0)
+        )
+        records[probability] = actor.play_games(16)
+    assert all(r.explored is None for r in records[0.0])
+    marked = [r.explored for r in records[0.5] if r.explored is not None]
+    assert marked, "half the moves random: some games must have marked moves"
+    share = np.concatenate(
+        [r.explored if r.explored is not None else np.zeros(r.length, bool) for r in records[0.5]]
+    ).mean()
+    # A random move equal to the search's is not marked, so the share is below one half.
+    assert 0.15 < share < 0.5

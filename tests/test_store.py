@@ -51,6 +51,7 @@ def make_game(index: int, kind: str = "tictactoe", length: int | None = None) ->
     legal[:, 0] = True
     policy = rng.random((steps, num_actions)).astype(np.float32)
     two_player = kind == "tictactoe"
+    explored = rng.random(steps) < 0.3 if index % 2 else None
     return GameRecord(
         observations=obs,
         actions=rng.integers(0, num_actions, steps).astype(np.int64),
@@ -65,6 +66,7 @@ def make_game(index: int, kind: str = "tictactoe", length: int | None = None) ->
         checkpoint_step=index * 100,
         terminated=index % 3 != 0,
         created=1_700_000_000.25 + index,
+        explored=explored if explored is not None and explored.any() else None,
     )
 
 
@@ -75,6 +77,10 @@ def assert_same(got: GameRecord, want: GameRecord) -> None:
         assert a.dtype == b.dtype, name
         assert a.shape == b.shape, name
         np.testing.assert_array_equal(a, b, err_msg=name)
+    if want.explored is None:
+        assert got.explored is None
+    else:
+        np.testing.assert_array_equal(got.explored, want.explored, err_msg="explored")
     for name in ("game_id", "game", "seed", "checkpoint_step", "terminated", "created"):
         assert getattr(got, name) == getattr(want, name), name
         assert type(getattr(got, name)) is type(getattr(want, name)), name

@@ -47,3 +47,39 @@ def test_brute_force_agrees():
             if t + steps < length:
                 expected += d**steps * v[t + steps]
             assert z[t] == pytest.approx(expected, abs=1e-4)
+
+
+def test_window_stops_at_an_exploration_move_golden():
+    explored = np.array([0, 0, 1, 0, 0, 0], bool)
+    z = n_step_values(REWARDS, ROOT_VALUES, td_steps=3, discount=0.5, explored=explored)
+    # t = 0, 1 stop at the random move of step 2 and bootstrap from its search value nu_2 = 3;
+    # t = 2 is the random move itself: its target is nu_2. Later steps are unaffected.
+    np.testing.assert_allclose(z, [1 + 0.25 * 3, 0.5 * 3, 3, 0.25, 0.5, 1.0], atol=1e-6)
+
+
+def test_monte_carlo_two_player_stops_at_exploration():
+    rewards = np.array([0, 0, 0, 0, 1], np.float32)
+    values = np.array([0.1, 0.2, 0.3, 0.4, 0.5], np.float32)
+    explored = np.array([0, 0, 0, 1, 0], bool)
+    z = n_step_values(rewards, values, 0, ply_discount(1.0, True), explored=explored)
+    # Before the random move of ply 3: its value 0.4 seen from ply t's mover, (-1)^(3 - t).
+    np.testing.assert_allclose(z, [-0.4, 0.4, -0.4, 0.4, 1.0], atol=1e-6)
+
+
+def test_brute_force_agrees_with_exploration_cuts():
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        length, n, d = int(rng.integers(1, 12)), int(rng.integers(0, 6)), float(rng.uniform(-1, 1))
+        r, v = rng.normal(size=length), rng.normal(size=length)
+        explored = rng.random(length) < 0.3
+        terminated = bool(rng.integers(2))
+        z = n_step_values(r, v, n, d, terminated=terminated, explored=explored)
+        steps = length if n == 0 else n
+        for t in range(length):
+            end = min(t + steps, length if terminated else length - 1)
+            cut = [j for j in range(t, end) if explored[j]]
+            end = cut[0] if cut else end
+            expected = sum(d ** (i - t) * r[i] for i in range(t, end))
+            if end < length:
+                expected += d ** (end - t) * v[end]
+            assert z[t] == pytest.approx(expected, abs=1e-4)

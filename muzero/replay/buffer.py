@@ -151,6 +151,7 @@ class ReplayBuffer:
             self.config.td_steps,
             self.discount,
             terminated=bool(game.terminated),
+            explored=game.explored,
         )
         sampleable = np.zeros(length, bool)
         sampleable[game.context : length - game.lookahead] = True

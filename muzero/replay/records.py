@@ -46,6 +46,10 @@ class GameRecord:
     # Undiscounted return of the whole episode, on the record that ends it (NaN on the others
     # and in older files): sequences make `outcome` a partial sum.
     episode_return: float = float("nan")
+    # [T] bool or None: the move at t was a uniformly random exploration move
+    # (selfplay.random_move_probability) that differs from the search's; n-step value targets
+    # stop there, so values are learned for the search's play, not for the random moves.
+    explored: np.ndarray | None = None
 
     @property
     def length(self) -> int:
@@ -114,6 +118,12 @@ class GameRecord:
                 f"{where}: legal_masks has {self.legal_masks.shape[1]} actions, "
                 f"policy_targets has {self.policy_targets.shape[1]}"
             )
+        if self.explored is not None and (
+            not isinstance(self.explored, np.ndarray)
+            or self.explored.dtype != np.bool_
+            or self.explored.shape != (steps,)
+        ):
+            raise ValueError(f"{where}: explored must be a bool array of shape ({steps},)")
         num_actions = self.legal_masks.shape[1]
         if steps and (self.actions.min() < 0 or self.actions.max() >= num_actions):
             raise ValueError(f"{where}: actions outside [0, {num_actions})")

@@ -206,6 +206,8 @@ def _game_summary(record: GameRecord, blocks: int) -> dict[str, Any]:
         "lookahead": int(record.lookahead),
         "episode_start": int(record.episode_start),
         "episode_return": _finite_or_none(record.episode_return),
+        # Steps whose move was a random exploration move (absent: none, or an older file).
+        "explored": [] if record.explored is None else np.flatnonzero(record.explored).tolist(),
     }
 
 
@@ -670,12 +672,21 @@ class _Scanner:
                     if summary.get("episode_return") is not None
                     else "nan"
                 ),
+                explored=_explored_mask(summary.get("explored"), length),
             )
             game.validate()
         except (ValueError, KeyError, TypeError, IndexError) as e:
             self.problems.append(f"{self.path}: game {gid!r} skipped: {e}")
             return
         games.append(game)
+
+
+def _explored_mask(steps: list[int] | None, length: int) -> np.ndarray | None:
+    if not steps:
+        return None
+    mask = np.zeros(length, np.bool_)
+    mask[np.asarray(steps, np.int64)] = True  # an index past the game raises IndexError
+    return mask
 
 
 def _runs_past_end(handle: IO[bytes], offset: int, size: int) -> bool:

@@ -21,12 +21,18 @@ def n_step_values(
     td_steps: int,
     discount: float,
     terminated: bool = True,
+    explored: np.ndarray | None = None,
 ) -> np.ndarray:
     """z_t = sum_{i<n} d^i u_{t+1+i} + d^n nu_{t+n} for every t of one game [T] -> [T].
 
     `discount` is the per-ply factor d (use `ply_discount`). td_steps = 0 means Monte Carlo
     (n = infinity). Past the end of a terminated game the bootstrap term is 0 (absorbing states);
     for a cut (truncated) game the bootstrap falls back to the last stored root value nu_{T-1}.
+
+    `explored` [T] marks moves that were random exploration, not the search's choice. A window
+    stops at the first such move j >= t and bootstraps from the search value there, nu_j, which
+    does not depend on the move taken (Watkins' Q(lambda) cuts its traces at exploratory actions
+    for the same reason): z_t = sum_{i<j-t} d^i u_{t+1+i} + d^(j-t) nu_j, so z_t = nu_t at j = t.
     """
     rewards = np.asarray(rewards, dtype=np.float64)
     root_values = np.asarray(root_values, dtype=np.float64)
@@ -37,13 +43,18 @@ def n_step_values(
     for t in range(length - 1, -1, -1):
         returns[t] = rewards[t] + discount * returns[t + 1]
     t = np.arange(length)
+    # how many rewards the window covers
+    steps = np.minimum(n, length - t) if terminated else np.minimum(n, length - 1 - t)
+    end = t + steps
+    if explored is not None and np.any(explored):
+        # next_explored[t]: the first exploratory step j >= t (length if none).
+        marks = np.where(np.asarray(explored, bool), t, length)
+        next_explored = np.minimum.accumulate(marks[::-1])[::-1]
+        end = np.minimum(end, next_explored)
+        steps = end - t
     if terminated:
-        steps = np.minimum(n, length - t)  # how many rewards the window covers
-        end = t + steps
         bootstrap = np.where(end < length, root_values[np.minimum(end, length - 1)], 0.0)
     else:
-        steps = np.minimum(n, length - 1 - t)
-        end = t + steps
         bootstrap = root_values[end]
     dn = discount ** steps.astype(np.float64)
     z = returns[t] - dn * returns[end] + dn * bootstrap
