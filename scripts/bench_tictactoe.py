@@ -5,7 +5,8 @@ directory for at most `--max-seconds`, then scores every checkpoint it wrote. A 
 is its file's modification time minus the training start, so evaluation does not steal CPU from
 training. Each checkpoint, acting greedily with its search, plays 100 games as first and 100 as
 second player against the perfect minimax player (uniform among optimal moves); the first one
-with no loss gives `seconds_to_perfect`.
+with no loss gives `seconds_to_perfect`; the first with no loss and an optimal-move rate of at
+least 0.99 gives `seconds_to_target`.
 
 Usage: python scripts/bench_tictactoe.py [--config configs/tictactoe.toml] [--max-seconds 300]
            [--sync] [--set KEY=VALUE ...]
@@ -28,6 +29,10 @@ from muzero.environment import build_network
 from muzero.evaluate import evaluate_both_seats, tictactoe_optimal_move_rate
 from muzero.inference import NetworkSearch
 from muzero.runtime import configure_torch
+
+# The second target: a perfect checkpoint that also keeps the game-theoretic value in
+# this share of the reachable positions gives `seconds_to_target`.
+TARGET_OPTIMAL_MOVE_RATE = 0.99
 
 
 def score_checkpoint(path: Path, config, games_per_seat: int, seed: int) -> dict:
@@ -62,15 +67,18 @@ def main() -> None:
         args.config, args.max_seconds, args.run_dir, args.sync, ["evaluation.games=0", *args.set]
     )
     config = load_config(run_dir / "config.toml")
-    seconds_to_perfect = None
-    rows, perfect_row = [], None
+    seconds_to_perfect = seconds_to_target = None
+    rows, perfect_row, target_row = [], None, None
     for seconds, path in checkpoints_with_times(run_dir, start):
         row = score_checkpoint(path, config, args.games, seed=config.seed)
         row["seconds"] = round(seconds, 1)
         rows.append(row)
         print(json.dumps(row), file=sys.stderr)
-        if perfect_row is None and row["perfect_first"][2] == 0 and row["perfect_second"][2] == 0:
+        perfect = row["perfect_first"][2] == 0 and row["perfect_second"][2] == 0
+        if perfect_row is None and perfect:
             perfect_row, seconds_to_perfect = row, row["seconds"]
+        if target_row is None and perfect and row["optimal_move_rate"] >= TARGET_OPTIMAL_MOVE_RATE:
+            target_row, seconds_to_target = row, row["seconds"]
     final = rows[-1] if rows else {}
     best = perfect_row or final
     result = {
@@ -79,6 +87,8 @@ def main() -> None:
         "train_seconds": round(train_seconds, 1),
         "seconds_to_perfect": seconds_to_perfect,
         "step_at_perfect": perfect_row["step"] if perfect_row else None,
+        "seconds_to_target": seconds_to_target,
+        "step_at_target": target_row["step"] if target_row else None,
         "optimal_move_rate": best.get("optimal_move_rate"),
         "wins_vs_random_first": best.get("random_first", [None])[0],
         "wins_vs_random_second": best.get("random_second", [None])[0],
