@@ -120,7 +120,8 @@ class SelfPlayConfig:
     add_noise: bool = True
     # Chance that a self-play move is a uniformly random legal one instead of the search's: games
     # then reach positions after blunders, which greedy self-play stops visiting (the search's
-    # statistics are still recorded as the policy target).
+    # statistics are still recorded as the policy target, and n-step value targets stop at a
+    # random move that differs from the search's: replay.targets.n_step_values).
     random_move_probability: float = field(default=0.0, metadata=_range(0.0, 1.0))
     checkpoint_poll_seconds: float = field(default=1.0, metadata=_range(0.0))
     games_per_segment: int = field(default=2000, metadata=_range(1))
