@@ -15,12 +15,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
-from benchlib import train_for
+from benchlib import checkpoints_with_times, train_for
 
 from muzero.checkpoint import load_checkpoint
 from muzero.config import load_config
@@ -86,15 +85,12 @@ def main() -> None:
         args.config, args.max_seconds, args.run_dir, args.sync, ["evaluation.games=0", *args.set]
     )
     config = load_config(run_dir / "config.toml")
-    checkpoints = sorted(
-        (run_dir / "checkpoints").glob("checkpoint-*.pt"),
-        key=lambda p: int(p.stem.split("-")[-1]),
-    )
+    checkpoints = checkpoints_with_times(run_dir, start)
     rows, hit = [], None
     seed = config.seed + 12345
-    for path in checkpoints:
+    for seconds, path in checkpoints:
         row = score_checkpoint(path, config, args.episodes, seed, full=False)
-        row["seconds"] = round(os.path.getmtime(path) - start, 1)
+        row["seconds"] = round(seconds, 1)
         rows.append(row)
         print(json.dumps(row), file=sys.stderr)
         if row.get("all_reach_500"):
@@ -102,7 +98,7 @@ def main() -> None:
             break  # later checkpoints cannot change seconds_to_500
     final = hit or {}
     if hit is None and checkpoints:
-        final = score_checkpoint(checkpoints[-1], config, args.episodes, seed, full=True)
+        final = score_checkpoint(checkpoints[-1][1], config, args.episodes, seed, full=True)
         print(json.dumps(final), file=sys.stderr)
     result = {
         "config": config.name,

@@ -41,5 +41,7 @@ def train_for(
 
 def checkpoints_with_times(run_dir: Path, start: float) -> list[tuple[float, Path]]:
     """(seconds since start, path) of every checkpoint, by its file's modification time."""
-    paths = sorted((run_dir / "checkpoints").glob("checkpoint-*.pt"))
+    paths = sorted(
+        (run_dir / "checkpoints").glob("checkpoint-*.pt"), key=lambda p: int(p.stem.split("-")[-1])
+    )
     return [(os.path.getmtime(p) - start, p) for p in paths]

@@ -206,7 +206,7 @@ def _game_summary(record: GameRecord, blocks: int) -> dict[str, Any]:
         "lookahead": int(record.lookahead),
         "episode_start": int(record.episode_start),
         "episode_return": _finite_or_none(record.episode_return),
-        # Steps whose move was a random exploration move (absent: none, or an older file).
+        # Steps whose move was a random exploration move ([] for none; absent in older files).
         "explored": [] if record.explored is None else np.flatnonzero(record.explored).tolist(),
     }
 
