@@ -466,8 +466,7 @@ def train_sync(config: RunConfig, paths: RunPaths, resume: bool = False) -> Trai
             else:
                 actor.checkpoint_step = actor.training_step = session.learner.step
                 records = actor.play_move()
-                for record in records:
-                    writer.write(record)
+                writer.write_many(records)
                 session.add_games(records)
                 trained_since_move = 0
             session.maybe_log()
@@ -524,8 +523,7 @@ def actor_main(run_dir: str, index: int, stop: mp.Event) -> None:
             if waiting:
                 time.sleep(0.02)
                 continue
-            for record in actor.play_move():
-                writer.write(record)
+            writer.write_many(actor.play_move())
     finally:
         writer.close()
 

@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from mcap.records import Chunk
+from mcap.stream_reader import StreamReader
 
 from muzero.replay import store
 from muzero.replay.records import ARRAY_FIELDS, GameRecord
@@ -160,7 +162,37 @@ def test_round_trip_all_kinds_with_rotation(tmp_path: Path) -> None:
     assert [g.game_id for g in loaded] == [g.game_id for g in games]
 
 
-def test_long_game_split_into_blocks(tmp_path: Path) -> None:
+def test_write_many_shares_chunks_and_rotates_inside_a_batch(tmp_path: Path) -> None:
+    """Games written together round-trip in order, one chunk per segment part of the batch."""
+    games = [make_game(i, kind) for i, kind in enumerate(list(KINDS) * 2)]
+    with GameWriter(tmp_path, "actor0", META, games_per_segment=3) as writer:
+        writer.write_many(games[:5])  # fills segment 0, starts segment 1
+        writer.write_many([])
+        writer.write_many(games[5:])
+    paths = writer.finished_paths
+    assert writer.games_written == len(games)
+    assert [os.path.basename(p) for p in paths] == [f"actor0-{i:06d}.mcap" for i in range(3)]
+    back = [g for p in paths for g in read_games(p).games]
+    for got, want in zip(back, games, strict=True):
+        assert_same(got, want)
+    assert len(back) == len(games)
+    with open(paths[0], "rb") as f:
+        chunks = [r for r in StreamReader(f, emit_chunks=True).records if isinstance(r, Chunk)]
+    assert len(chunks) == 1  # three games, one write: one chunk
+
+
+def test_write_many_rejects_a_bad_batch_before_writing_any_of_it(tmp_path: Path) -> None:
+    """A duplicate id or a bad record inside a batch: StoreError, and none of the batch lands."""
+    with GameWriter(tmp_path, "a", {}) as writer:
+        with pytest.raises(StoreError, match="'tictactoe-1' written twice"):
+            writer.write_many([make_game(0), make_game(1), make_game(1)])
+        bad = make_game(3)
+        bad.actions = bad.actions[:-1]
+        with pytest.raises(StoreError, match="cannot write game"):
+            writer.write_many([make_game(2), bad])
+        writer.write_many([make_game(0)])
+    assert [g.game_id for g in load_directory(tmp_path)[0]] == ["tictactoe-0"]
+
     """A long game spread over many /arrays blocks and chunks comes back whole."""
     game = make_game(5, "minatar", length=300)
     # ~450 bytes a step: 2 KiB blocks give many /arrays messages and several chunks a game.
@@ -300,17 +332,20 @@ def test_restarted_actor_continues_sequence(tmp_path: Path) -> None:
 
 
 def _segment_with_boundaries(
-    directory: Path, games: list[GameRecord], **kwargs: Any
+    directory: Path, games: list[GameRecord], batch: int = 1, **kwargs: Any
 ) -> tuple[bytes, list[int]]:
-    """Write games into an open segment; return its bytes and the file size after each game."""
+    """Write games `batch` at a time into an open segment; return its bytes and, per game, the
+    file size before and after the write that held it."""
     writer = GameWriter(directory, "actor0", META, games_per_segment=1000, **kwargs)
-    ends = []
-    for game in games:
-        writer.write(game)
-        ends.append(os.path.getsize(writer.path))
+    starts, ends = [], []
+    for i in range(0, len(games), batch):
+        part = games[i : i + batch]
+        starts += [os.path.getsize(writer.path) if writer.path else 0] * len(part)
+        writer.write_many(part)
+        ends += [os.path.getsize(writer.path)] * len(part)
     with open(writer.path, "rb") as f:
         data = f.read()
-    return data, ends
+    return data, starts, ends
 
 
 def _record_ends_before_first_chunk(data: bytes) -> set[int]:
@@ -322,16 +357,21 @@ def _record_ends_before_first_chunk(data: bytes) -> set[int]:
     return ends
 
 
-@pytest.mark.parametrize("multi_chunk", [False, True])
-def test_recovery_after_truncation_at_many_cut_points(tmp_path: Path, multi_chunk: bool) -> None:
-    """Exactly the games whose bytes end before the cut come back; nothing raises."""
+@pytest.mark.parametrize(("multi_chunk", "batch"), [(False, 1), (True, 1), (False, 3), (True, 3)])
+def test_recovery_after_truncation_at_many_cut_points(
+    tmp_path: Path, multi_chunk: bool, batch: int
+) -> None:
+    """The games whose write ended before the cut come back, intact and in order; nothing raises.
+
+    One chunk per write makes that exact. A batch spread over small chunks may also give back
+    its games whose chunks all lie before the cut, never one of a later write."""
     games = [make_game(i, kind) for i, kind in enumerate(["tictactoe", "minatar", "vector"] * 3)]
     games.insert(4, make_game(99, "minatar", length=60))
     src = tmp_path / "src"
     src.mkdir()
     # Small blocks and chunks put cut points between the chunks of one game.
     small = {"block_bytes": 1500, "chunk_size": 2000} if multi_chunk else {}
-    data, ends = _segment_with_boundaries(src, games, **small)
+    data, starts, ends = _segment_with_boundaries(src, games, batch, **small)
     rng = np.random.default_rng(0)
     cuts = {0, 1, 7, 8, 9, len(data)} | set(rng.integers(0, len(data), 150).tolist())
     for end in ends:
@@ -342,18 +382,20 @@ def test_recovery_after_truncation_at_many_cut_points(tmp_path: Path, multi_chun
     for cut in sorted(c for c in cuts if 0 <= c <= len(data)):
         path.write_bytes(data[:cut])
         result = read_games(path)  # never raises
-        want = [g for g, end in zip(games, ends, strict=True) if end <= cut]
-        assert [g.game_id for g in result.games] == [g.game_id for g in want], cut
-        for got, expected in zip(result.games, want, strict=True):
+        done = sum(end <= cut for end in ends)
+        begun = sum(start < cut for start in starts)
+        n = len(result.games)
+        assert done <= n <= (begun if multi_chunk and batch > 1 else done), cut
+        for got, expected in zip(result.games, games[:n], strict=True):
             assert_same(got, expected)
         if cut < len(data):
             assert result.problems and all(str(path) in p for p in result.problems), cut
         if 8 < cut < len(data) and cut not in ends and cut not in preamble:
-            # Cut inside a record, or cleanly between two chunks of one game.
+            # Cut inside a record, or cleanly between two chunks of one write.
             joined = "\n".join(result.problems)
-            assert "truncated" in joined or "1 partial game(s)" in joined, cut
+            assert "truncated" in joined or "partial game(s)" in joined, cut
         if cut >= 8:
-            assert f"recovered {len(want)} complete game(s)" in result.problems[-1], cut
+            assert f"recovered {n} complete game(s)" in result.problems[-1], cut
 
 
 def test_truncated_finished_segment_keeps_every_game(tmp_path: Path) -> None:
@@ -371,7 +413,7 @@ def test_truncated_finished_segment_keeps_every_game(tmp_path: Path) -> None:
 def test_damaged_middle_keeps_games_before_the_damage(tmp_path: Path) -> None:
     """Damage inside a chunk keeps every game before it and names the byte."""
     games = [make_game(i, "minatar") for i in range(6)]
-    data, ends = _segment_with_boundaries(tmp_path, games)
+    data, _, ends = _segment_with_boundaries(tmp_path, games)
     path = tmp_path / "damaged-000000.mcap"
     # Past the chunk's opcode, length and (unchecked) message time fields.
     for start in range(ends[2] + 30, ends[3] - 5, max(1, (ends[3] - ends[2]) // 7)):

@@ -2,9 +2,10 @@
 
 Layout
 ------
-An actor writes ``<dir>/<actor>-<seq:06d>.mcap.tmp``. Every ``GameWriter.write`` ends an MCAP chunk
-and flushes it to the OS, so a finished game survives the writer being killed (``durable=True``
-also fsyncs each game, for power loss). After ``games_per_segment`` games, or on ``close()``, the
+An actor writes ``<dir>/<actor>-<seq:06d>.mcap.tmp``. Every ``GameWriter.write`` (one game) or
+``write_many`` (the games that finished at the same lockstep move) ends an MCAP chunk and flushes
+it to the OS, so a finished game survives the writer being killed (``durable=True`` also fsyncs
+each write, for power loss). After ``games_per_segment`` games, or on ``close()``, the
 segment gets its summary and footer (``finish()``), is fsynced and renamed to ``.mcap``.
 
 Channels (one segment)
@@ -57,6 +58,10 @@ one JSON ``/step`` message per step with every scalar plus legal-action and poli
     a MinAtar-like game of 200 steps, mostly mcap's cost per message: ``images=False`` where
     self-play throughput matters more than watching the games in Foxglove.
 
+Sharing one chunk and flush among the games of a ``write_many`` halves both sides for
+tic-tac-toe: 205 -> 118 µs written and 110 -> 58 µs tailed per game, batches of 32 against
+one game per write (same machine, quiet, median of 3 runs over 4,096 random games).
+
 The reader never decodes ``/step``, yet pays mcap's ~2-3 µs to split each message out of its chunk.
 All-JSON costs 2.6x (tic-tac-toe) to 15x (MinAtar) the read time of ``/arrays``: 10k MinAtar games
 take ~31 s to load instead of ~2 s, so the arrays travel raw and ``/step`` stays a light view
@@ -71,6 +76,7 @@ import math
 import os
 import re
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import IO, Any
 
@@ -338,33 +344,54 @@ class GameWriter:
 
     def write(self, record: GameRecord) -> None:
         """Append one game as its own chunk, flushed to the OS; rotate when the segment is full."""
+        self.write_many([record])
+
+    def write_many(self, records: Sequence[GameRecord]) -> None:
+        """Append games that finished together as one chunk, flushed to the OS once.
+
+        Every game is on disk when this returns (SIGKILL-safe), as with ``write``; sharing a
+        chunk and a flush costs writer and tailing reader far less than one chunk per game.
+        Segments still rotate every ``games_per_segment`` games.
+        """
         if self._closed:
             raise StoreError(f"{self.directory}: writer for actor {self.actor!r} is closed")
+        pending = list(records)
+        while pending:
+            room = self.games_per_segment - len(self._segment_ids)
+            batch, pending = pending[:room], pending[room:]
+            self._write_batch(batch)
+            if len(self._segment_ids) >= self.games_per_segment:
+                self._finish_segment()
+
+    def _write_batch(self, records: list[GameRecord]) -> None:
         where = self._tmp_path or self.directory
-        try:
-            record.validate()
-        except ValueError as e:
-            raise StoreError(f"{where}: cannot write game: {e}") from e
-        if not record.game_id:
-            raise StoreError(f"{where}: cannot write a game without a game_id")
-        if record.game_id in self._segment_ids:
-            raise StoreError(f"{where}: game_id {record.game_id!r} written twice")
+        ids: set[str] = set()
+        for record in records:
+            try:
+                record.validate()
+            except ValueError as e:
+                raise StoreError(f"{where}: cannot write game: {e}") from e
+            if not record.game_id:
+                raise StoreError(f"{where}: cannot write a game without a game_id")
+            if record.game_id in self._segment_ids or record.game_id in ids:
+                raise StoreError(f"{where}: game_id {record.game_id!r} written twice")
+            ids.add(record.game_id)
         if self._mcap is None:
             self._open_segment()
         assert self._mcap is not None and self._file is not None
         try:
-            self._write_messages(record)
+            for record in records:
+                self._write_messages(record)
             self._mcap.flush()  # ends the chunk and flushes Python's buffer: SIGKILL-safe now
             if self.durable:
                 os.fsync(self._file.fileno())
         except Exception as e:
             path = self._tmp_path
             self._abandon_segment()
-            raise StoreError(f"{path}: writing game {record.game_id!r} failed: {e}") from e
-        self._segment_ids.add(record.game_id)
-        self.games_written += 1
-        if len(self._segment_ids) >= self.games_per_segment:
-            self._finish_segment()
+            names = ", ".join(repr(r.game_id) for r in records)
+            raise StoreError(f"{path}: writing {names} failed: {e}") from e
+        self._segment_ids |= ids
+        self.games_written += len(records)
 
     def _write_messages(self, record: GameRecord) -> None:
         writer = self._mcap
