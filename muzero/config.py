@@ -125,6 +125,11 @@ class SelfPlayConfig:
     random_move_probability: float = field(default=0.0, metadata=_range(0.0, 1.0))
     checkpoint_poll_seconds: float = field(default=1.0, metadata=_range(0.0))
     games_per_segment: int = field(default=2000, metadata=_range(1))
+    # What each game adds to the store for viewing only (the learner reads /arrays): the
+    # Foxglove /step channel ("light": scalars per step, "full": also legal actions and policy,
+    # "none") and /image pictures ("auto": image-like observations only, MinAtar and Atari).
+    step_records: Literal["light", "full", "none"] = "light"
+    images: Literal["auto", "on", "off"] = "auto"
     # Send an unfinished episode in sequences of this many steps (Atari paper: 200, FIDELITY
     # 4.12), so the learner sees data before a 27k-step episode ends; 0: whole episodes only.
     sequence_length: int = field(default=0, metadata=_range(0))

@@ -444,6 +444,8 @@ def _start_actor(
         actor.name,
         _store_metadata(config),
         games_per_segment=config.selfplay.games_per_segment,
+        step_records=config.selfplay.step_records,
+        images={"auto": None, "on": True, "off": False}[config.selfplay.images],
     )
     return actor, writer
 

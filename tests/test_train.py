@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from mcap.reader import make_reader
 
 from muzero.checkpoint import CheckpointError, latest_checkpoint, load_checkpoint
 from muzero.cli import main
@@ -72,6 +73,31 @@ def test_resume_continues_step_count_optimizer_and_replay(tmp_path):
     assert resumed.games_seen > games_before
     payload = load_checkpoint(latest_checkpoint(run_dir / "checkpoints"))
     assert payload["step"] == 80 and payload["optimizer"]["state"]
+
+
+@pytest.mark.parametrize(
+    ("step_records", "images", "topics"),
+    [
+        ("light", "auto", {"/arrays", "/game", "/step"}),
+        ("none", "on", {"/arrays", "/game", "/image"}),
+    ],
+)
+def test_viewing_channels_follow_the_selfplay_config(tmp_path, step_records, images, topics):
+    """selfplay.step_records and selfplay.images decide the store's viewing channels; the games
+    load the same either way."""
+    config = small_config(
+        "training.training_steps=5",
+        f"selfplay.step_records={step_records}",
+        f"selfplay.images={images}",
+    )
+    session = run_training(config, tmp_path / "run", sync=True)
+    segments = sorted((tmp_path / "run" / "replay").glob("*.mcap"))
+    assert segments
+    with open(segments[0], "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert {c.topic for c in summary.channels.values()} == topics
+    records, warnings = load_directory(tmp_path / "run" / "replay")
+    assert not warnings and len(records) == session.games_seen > 0
 
 
 def test_existing_run_dir_is_not_overwritten(tmp_path, capsys):
