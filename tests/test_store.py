@@ -193,6 +193,8 @@ def test_write_many_rejects_a_bad_batch_before_writing_any_of_it(tmp_path: Path)
         writer.write_many([make_game(0)])
     assert [g.game_id for g in load_directory(tmp_path)[0]] == ["tictactoe-0"]
 
+
+def test_long_game_split_into_blocks(tmp_path: Path) -> None:
     """A long game spread over many /arrays blocks and chunks comes back whole."""
     game = make_game(5, "minatar", length=300)
     # ~450 bytes a step: 2 KiB blocks give many /arrays messages and several chunks a game.
@@ -333,7 +335,7 @@ def test_restarted_actor_continues_sequence(tmp_path: Path) -> None:
 
 def _segment_with_boundaries(
     directory: Path, games: list[GameRecord], batch: int = 1, **kwargs: Any
-) -> tuple[bytes, list[int]]:
+) -> tuple[bytes, list[int], list[int]]:
     """Write games `batch` at a time into an open segment; return its bytes and, per game, the
     file size before and after the write that held it."""
     writer = GameWriter(directory, "actor0", META, games_per_segment=1000, **kwargs)
