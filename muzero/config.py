@@ -157,7 +157,10 @@ class TrainingConfig:
     num_unroll_steps: int = field(default=5, metadata=_range(0))
     batch_size: int = field(default=256, metadata=_range(1))
     training_steps: int = field(default=10_000, metadata=_range(0))
-    optimizer: Literal["sgd", "adam"] = "adam"
+    # "adam" adds weight_decay * theta to the gradient (L2, as SGD does), which Adam's
+    # normalisation turns into a pull of about lr per step on weakly used weights; "adamw"
+    # decays weights directly by lr * weight_decay per step and spares biases and norm gains.
+    optimizer: Literal["sgd", "adam", "adamw"] = "adam"
     learning_rate: float = field(default=3e-3, metadata=_range(0.0, lo_open=True))
     lr_decay_rate: float = field(default=1.0, metadata=_range(0.0, 1.0, lo_open=True))
     lr_decay_steps: int = field(default=100_000, metadata=_range(1))

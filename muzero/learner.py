@@ -129,8 +129,19 @@ def learning_rate(step: int, config: TrainingConfig) -> float:
     return lr
 
 
+def decay_groups(network: torch.nn.Module, weight_decay: float) -> list[dict]:
+    """Parameter groups for decoupled decay: matrices and kernels decay; biases, norm gains not."""
+    params = [p for p in network.parameters() if p.requires_grad]
+    decay = [p for p in params if p.ndim >= 2]
+    no_decay = [p for p in params if p.ndim < 2]
+    return [
+        {"params": decay, "weight_decay": weight_decay},
+        {"params": no_decay, "weight_decay": 0.0},
+    ]
+
+
 def make_optimizer(network: MuZeroNetwork, config: TrainingConfig) -> torch.optim.Optimizer:
-    """SGD with momentum (the paper) or Adam, with L2 weight decay on all parameters."""
+    """SGD with momentum (the paper), Adam with L2 on all parameters, or AdamW."""
     if config.optimizer == "sgd":
         return torch.optim.SGD(
             network.parameters(),
@@ -139,16 +150,19 @@ def make_optimizer(network: MuZeroNetwork, config: TrainingConfig) -> torch.opti
             weight_decay=config.weight_decay,
             foreach=True,
         )
-    params = list(network.parameters())
+    if config.optimizer == "adamw":
+        optimizer_class, params = torch.optim.AdamW, decay_groups(network, config.weight_decay)
+    else:
+        optimizer_class, params = torch.optim.Adam, list(network.parameters())
     try:
         # One fused kernel for the whole update: 8-10% more tic-tac-toe training steps per
         # second on CPU than foreach (bench_learner, 2-core machine).
-        return torch.optim.Adam(
+        return optimizer_class(
             params, lr=config.learning_rate, weight_decay=config.weight_decay, fused=True
         )
     except (RuntimeError, TypeError, ValueError):
         # A torch or device without a fused Adam: one batched update over all parameters.
-        return torch.optim.Adam(
+        return optimizer_class(
             params, lr=config.learning_rate, weight_decay=config.weight_decay, foreach=True
         )
 

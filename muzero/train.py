@@ -263,7 +263,16 @@ class TrainingSession:
             payload = load_checkpoint(path)
             self.network.load_state_dict(payload["model"])
             if payload.get("optimizer"):
-                self.learner.optimizer.load_state_dict(payload["optimizer"])
+                try:
+                    self.learner.optimizer.load_state_dict(payload["optimizer"])
+                except ValueError as error:
+                    # Another training.optimizer than the checkpoint's (e.g. "adam" -> "adamw"):
+                    # the weights carry over, the moments start afresh.
+                    print(
+                        f"warning: {path}: optimizer state does not fit training.optimizer = "
+                        f"{self.config.training.optimizer!r} ({error}); starting it afresh",
+                        file=sys.stderr,
+                    )
             self.learner.step = int(payload["step"])
         records, warnings = load_directory(self.paths.replay)
         for w in warnings:

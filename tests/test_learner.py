@@ -6,7 +6,13 @@ import torch
 from torch import nn
 
 from muzero.config import NetworkConfig, TrainingConfig
-from muzero.learner import Learner, NonFiniteLossError, scale_gradient, unrolled_loss
+from muzero.learner import (
+    Learner,
+    NonFiniteLossError,
+    make_optimizer,
+    scale_gradient,
+    unrolled_loss,
+)
 from muzero.networks import MuZeroNetwork, ScalarHead
 from muzero.replay.buffer import Batch
 
@@ -158,3 +164,29 @@ def test_one_prediction_call_matches_one_call_per_step(monkeypatch):
     )
     np.testing.assert_allclose(batched.priority, per_step.priority, rtol=1e-6)
     torch.testing.assert_close(batched_grads, per_step_grads, rtol=1e-5, atol=1e-6)
+
+
+def _decay_one_step(optimizer: str) -> tuple[torch.nn.Linear, torch.Tensor, torch.Tensor]:
+    """One step of `optimizer` on a layer whose loss has zero gradient: only decay moves it."""
+    torch.manual_seed(0)
+    layer = torch.nn.Linear(3, 2)
+    weight, bias = layer.weight.detach().clone(), layer.bias.detach().clone()
+    config = TrainingConfig(optimizer=optimizer, learning_rate=0.01, weight_decay=0.1)
+    opt = make_optimizer(layer, config)
+    (0.0 * layer(torch.ones(1, 3)).sum()).backward()
+    opt.step()
+    return layer, weight, bias
+
+
+def test_adamw_decays_matrices_by_lr_times_decay_and_spares_biases():
+    layer, weight, bias = _decay_one_step("adamw")
+    torch.testing.assert_close(layer.weight.detach(), weight * (1 - 0.01 * 0.1))
+    torch.testing.assert_close(layer.bias.detach(), bias)
+
+
+def test_adam_l2_pulls_every_weight_by_about_lr():
+    # Why "adamw" exists: Adam normalises the L2 gradient c * theta, so a weight with no loss
+    # gradient moves by lr towards zero each step, whatever its size.
+    layer, weight, bias = _decay_one_step("adam")
+    torch.testing.assert_close(layer.weight.detach(), weight - 0.01 * weight.sign())
+    torch.testing.assert_close(layer.bias.detach(), bias - 0.01 * bias.sign())

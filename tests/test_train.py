@@ -75,6 +75,19 @@ def test_resume_continues_step_count_optimizer_and_replay(tmp_path):
     assert payload["step"] == 80 and payload["optimizer"]["state"]
 
 
+def test_resume_with_another_optimizer_keeps_weights_and_warns(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    run_training(small_config("training.training_steps=20"), run_dir, sync=True)
+    resumed = run_training(
+        None,
+        sync=True,
+        resume=run_dir,
+        overrides=["training.training_steps=30", "training.optimizer=adamw"],
+    )
+    assert resumed.learner.step == 30
+    assert "optimizer state does not fit training.optimizer = 'adamw'" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     ("step_records", "images", "topics"),
     [
