@@ -7,8 +7,10 @@ random rollouts, 1000 simulations a move), `--games` games in each seat, greedy 
 `win_rate_vs_mcts1000` counts both seats together with a draw as one half. `minutes` is the
 training time of the first checkpoint that reached `--target`, or of the last one scored.
 
+`--simulations` sets the agent's search budget when scoring (default: the config's).
+
 Usage: python scripts/bench_connect_four.py [--minutes 120] [--every 10] [--games 50]
-           [--config configs/connect_four.toml] [--set KEY=VALUE ...]
+           [--simulations N] [--config configs/connect_four.toml] [--set KEY=VALUE ...]
 The last line of output is one JSON object.
 """
 
@@ -34,6 +36,9 @@ def main() -> None:
     parser.add_argument("--games", type=int, default=50, help="games per seat")
     parser.add_argument("--opponent", default="mcts:1000")
     parser.add_argument("--target", type=float, default=0.9)
+    parser.add_argument(
+        "--simulations", type=int, default=None, help="search budget when scoring (default: config)"
+    )
     parser.add_argument("--run-dir", type=Path, default=None)
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
@@ -56,13 +61,19 @@ def main() -> None:
             continue
         scored.add(path)
         agent = load_agent(path)
+        simulations = args.simulations or agent.search.config.num_simulations
         result = evaluate_seats(
-            SearchPlayer(agent.search, path.name), opponent, "connect_four", args.games, seed=0
+            SearchPlayer(agent.search, path.name, args.simulations),
+            opponent,
+            "connect_four",
+            args.games,
+            seed=0,
         )
         last = {
             "minutes": round(seconds / 60, 2),
             "step": agent.step,
             "win_rate": result.score,
+            "simulations": simulations,
             **{k: v for k, v in result.as_dict().items() if not k.endswith("ci95")},
         }
         print(json.dumps(last), file=sys.stderr)
@@ -80,6 +91,7 @@ def main() -> None:
                 "reached_target": reached is not None,
                 "step": best.get("step"),
                 "games_per_seat": args.games,
+                "simulations": best.get("simulations"),
                 "run_dir": str(run_dir),
             }
         )
