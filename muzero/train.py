@@ -32,6 +32,7 @@ import torch
 import games
 from muzero import __version__
 from muzero.checkpoint import (
+    checkpoint_config,
     latest_checkpoint,
     load_checkpoint,
     save_checkpoint,
@@ -262,17 +263,18 @@ class TrainingSession:
         if path is not None:
             payload = load_checkpoint(path)
             self.network.load_state_dict(payload["model"])
-            if payload.get("optimizer"):
-                try:
-                    self.learner.optimizer.load_state_dict(payload["optimizer"])
-                except ValueError as error:
-                    # Another training.optimizer than the checkpoint's (e.g. "adam" -> "adamw"):
-                    # the weights carry over, the moments start afresh.
-                    print(
-                        f"warning: {path}: optimizer state does not fit training.optimizer = "
-                        f"{self.config.training.optimizer!r} ({error}); starting it afresh",
-                        file=sys.stderr,
-                    )
+            saved = checkpoint_config(payload).training.optimizer
+            wanted = self.config.training.optimizer
+            if saved != wanted:
+                # Another optimizer's state does not load (torch raises ValueError or KeyError
+                # by pair): the weights carry over, the optimizer starts afresh.
+                print(
+                    f"warning: {path}: optimizer state of training.optimizer = {saved!r} does "
+                    f"not fit training.optimizer = {wanted!r}; starting it afresh",
+                    file=sys.stderr,
+                )
+            elif payload.get("optimizer"):
+                self.learner.optimizer.load_state_dict(payload["optimizer"])
             self.learner.step = int(payload["step"])
         records, warnings = load_directory(self.paths.replay)
         for w in warnings:

@@ -75,17 +75,20 @@ def test_resume_continues_step_count_optimizer_and_replay(tmp_path):
     assert payload["step"] == 80 and payload["optimizer"]["state"]
 
 
-def test_resume_with_another_optimizer_keeps_weights_and_warns(tmp_path, capsys):
+@pytest.mark.parametrize(("before", "after"), [("adam", "adamw"), ("sgd", "adam")])
+def test_resume_with_another_optimizer_restarts_it_and_warns(tmp_path, capsys, before, after):
     run_dir = tmp_path / "run"
-    run_training(small_config("training.training_steps=20"), run_dir, sync=True)
+    config = small_config("training.training_steps=20", f"training.optimizer={before}")
+    run_training(config, run_dir, sync=True)
     resumed = run_training(
         None,
         sync=True,
         resume=run_dir,
-        overrides=["training.training_steps=30", "training.optimizer=adamw"],
+        overrides=["training.training_steps=30", f"training.optimizer={after}"],
     )
     assert resumed.learner.step == 30
-    assert "optimizer state does not fit training.optimizer = 'adamw'" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"training.optimizer = {before!r} does not fit training.optimizer = {after!r}" in err
 
 
 @pytest.mark.parametrize(
