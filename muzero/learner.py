@@ -4,9 +4,10 @@ Loss per sample, with k = 0..K over the unroll:
     l = sum_k s_k [l^p(pi_{t+k}, p^k) + l^v(z_{t+k}, v^k)] + sum_{k>=1} s_k l^r(u_{t+k}, r^k)
 where s_0 = 1 and s_k = 1/K for recurrent steps (pc1), the gradient into each hidden state is
 halved at the start of every dynamics step after the first (pc1 `scale_gradient`), and the batch
-is reduced by the mean weighted by importance weights (4.11). Weight decay is the optimizer's
-L2 term on all parameters: SGD's weight_decay=c is the gradient of c/2 * ||theta||^2, the same as
-pc1's c * tf.nn.l2_loss (4.5).
+is reduced by the mean weighted by importance weights (4.11). With SGD and Adam, weight decay is
+the optimizer's L2 term on all parameters: SGD's weight_decay=c is the gradient of
+c/2 * ||theta||^2, the same as pc1's c * tf.nn.l2_loss (4.5). AdamW decays matrices and kernels
+directly by lr * c per step and leaves biases and norm gains alone.
 """
 
 from __future__ import annotations

@@ -63,7 +63,7 @@ def main() -> None:
         agent = load_agent(path)
         simulations = args.simulations or agent.search.config.num_simulations
         result = evaluate_seats(
-            SearchPlayer(agent.search, path.name, args.simulations),
+            SearchPlayer(agent.search, path.name, simulations),
             opponent,
             "connect_four",
             args.games,
