@@ -39,6 +39,32 @@ def test_shapes_and_scaled_hidden_states(shape, backbone, latent, head):
         assert torch.all(nxt.value.abs() <= 1)
 
 
+@pytest.mark.parametrize("backbone", ["mlp", "conv", "resnet"])
+def test_untrained_categorical_heads_read_out_zero(backbone):
+    # Random last layers read out values of +-10 to +-80 over a support of +-300; zeroed, the
+    # logits are uniform and the read-out is 0, however the observation looks.
+    config = NetworkConfig(
+        backbone=backbone, hidden_size=16, channels=8, num_blocks=1, support_size=300,
+        value_head="categorical", reward_head="categorical",
+    )  # fmt: skip
+    net = MuZeroNetwork((3, 10, 10), 6, config).eval()
+    out = net.initial_inference(torch.rand(4, 3, 10, 10) * 5)
+    nxt = net.recurrent_inference(out.hidden, torch.tensor([0, 1, 2, 5]))
+    for scalar in (out.value, nxt.value, nxt.reward):  # 0 up to float32 sums over 601 bins
+        assert torch.all(scalar.abs() < 1e-3)
+    assert torch.all(nxt.value_logits == 0) and torch.all(nxt.reward_logits == 0)
+    # The zeros are a starting point: the layer still trains.
+    nxt.reward_logits[:, 0].sum().backward()
+    last = [m for m in net.reward_net.modules() if isinstance(m, torch.nn.Linear)][-1]
+    assert last.weight.grad.abs().sum() > 0
+
+
+def test_scalar_heads_keep_their_random_start():
+    net = MuZeroNetwork((4,), 2, NetworkConfig(hidden_size=16)).eval()
+    out = net.initial_inference(torch.randn(3, 4))
+    assert torch.all(out.value_logits != 0)
+
+
 def test_scale_hidden_state_constant_input_is_finite():
     s = torch.full((2, 4), 3.0)
     assert torch.all(scale_hidden_state(s) == 0)

@@ -37,6 +37,18 @@ def scale_hidden_state(s: torch.Tensor) -> torch.Tensor:
     return ((flat - lo) / (hi - lo).clamp_min(1e-5)).view_as(s)
 
 
+def zero_last_linear(module: nn.Module) -> None:
+    """Zero the weights and bias of the last nn.Linear in `module`.
+
+    A categorical head reads out h^-1 of the mean over a support of +-S bins, so small random
+    logits already mean values of +-10 to +-80 (MinAtar's untrained nets, rewards of 0 or 1);
+    uniform logits read out 0. EfficientZero zero-initialises these layers (FIDELITY E4).
+    """
+    last = [m for m in module.modules() if isinstance(m, nn.Linear)][-1]
+    nn.init.zeros_(last.weight)
+    nn.init.zeros_(last.bias)
+
+
 def _mlp(sizes: list[int], activate_last: bool = False) -> nn.Sequential:
     layers: list[nn.Module] = []
     for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
@@ -162,6 +174,9 @@ class MuZeroNetwork(nn.Module):
             self._build_resnet(config)
         else:
             self._build_atari(config)
+        for net, head in ((self.value_net, self.value_head), (self.reward_net, self.reward_head)):
+            if head.kind == "categorical":
+                zero_last_linear(net)
 
     # -- construction --
 
