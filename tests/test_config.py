@@ -4,6 +4,7 @@ from pathlib import Path
 
 import pytest
 
+from games.gym_env import is_gym_id
 from muzero.config import ConfigError, RunConfig, load_config, to_toml
 
 CONFIGS = sorted(Path(__file__).parent.parent.joinpath("configs").glob("*.toml"))
@@ -84,3 +85,13 @@ def test_known_bounds_property():
     assert RunConfig().search.known_bounds is None
     config = load_config(None, ["search.known_bounds_min=-1", "search.known_bounds_max=1"])
     assert config.search.known_bounds == (-1.0, 1.0)
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
+def test_single_player_configs_sample_every_move(path):
+    # temperature_moves is a board-game rule: T = 0 after move 30 of a 2,000-step episode leaves
+    # self-play greedy for the rest of it, which stopped MinAtar Freeway and Seaquest exploring.
+    config = load_config(path)
+    if is_gym_id(config.game.name):
+        assert config.selfplay.temperature_schedule, f"{path.name} needs a temperature_schedule"
+        assert all(t > 0 for _, t in config.selfplay.temperature_schedule)
