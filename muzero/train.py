@@ -15,12 +15,14 @@ reproducible from the seed.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import multiprocessing as mp
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from datetime import datetime
@@ -30,6 +32,7 @@ import numpy as np
 import torch
 
 import games
+from games.gym_env import is_gym_id
 from muzero import __version__
 from muzero.checkpoint import (
     checkpoint_config,
@@ -438,6 +441,23 @@ class TrainingSession:
         self.metrics.close()
 
 
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """Within the block, SIGTERM (kill, a job scheduler) stops training as Ctrl-C does."""
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signal handlers can only be set from the main thread
+        return
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _stop_requested(paths: RunPaths) -> bool:
     return paths.stop_file.exists()
 
@@ -511,8 +531,10 @@ def actor_main(run_dir: str, index: int, stop: mp.Event) -> None:
     last_poll = last_status = 0.0
     waiting = False
     t = config.training
+    learner_pid = os.getppid()
     try:
-        while not stop.is_set():
+        # A learner killed outright (SIGKILL, OOM) cannot set `stop`: leave once orphaned.
+        while not stop.is_set() and os.getppid() == learner_pid:
             if time.time() - last_poll >= config.selfplay.checkpoint_poll_seconds:
                 last_poll = time.time()
                 path = latest_checkpoint(paths.checkpoints)
@@ -596,6 +618,20 @@ def train_async(config: RunConfig, paths: RunPaths, resume: bool = False) -> Tra
     return session
 
 
+def config_warnings(config: RunConfig) -> list[str]:
+    """Settings that load fine but are probably a mistake for the configured game."""
+    warnings = []
+    selfplay = config.selfplay
+    if is_gym_id(config.game.name) and not selfplay.temperature_schedule:
+        warnings.append(
+            f"selfplay.temperature_moves = {selfplay.temperature_moves} and no "
+            f"selfplay.temperature_schedule: self-play on {config.game.name} acts greedily after "
+            f"move {selfplay.temperature_moves} of every episode (a board-game rule); set "
+            "selfplay.temperature_schedule = [[0, 1.0]] to sample every move (FIDELITY 3.13)"
+        )
+    return warnings
+
+
 def run_training(
     config: RunConfig | None,
     run_dir: Path | None = None,
@@ -610,6 +646,8 @@ def run_training(
     else:
         paths = prepare_run(config, run_dir)
     print(f"run directory: {paths.root}", file=sys.stderr)
-    if sync:
-        return train_sync(config, paths, resume=resume is not None)
-    return train_async(config, paths, resume=resume is not None)
+    for warning in config_warnings(config):
+        print(f"warning: {warning}", file=sys.stderr)
+    train = train_sync if sync else train_async
+    with _sigterm_as_interrupt():
+        return train(config, paths, resume=resume is not None)

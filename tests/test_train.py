@@ -16,7 +16,7 @@ from muzero.checkpoint import CheckpointError, latest_checkpoint, load_checkpoin
 from muzero.cli import main
 from muzero.config import load_config
 from muzero.replay.store import load_directory
-from muzero.train import run_training
+from muzero.train import config_warnings, run_training
 
 CONFIG = Path(__file__).parent.parent / "configs" / "tictactoe.toml"
 SMALL = [
@@ -140,30 +140,77 @@ def test_damaged_checkpoint_is_named(tmp_path):
         load_checkpoint(bad)
 
 
-def test_async_run_with_an_actor_process_and_clean_interrupt(tmp_path):
-    """The default mode: actor processes meet the learner in the run directory; SIGINT stops."""
-    run_dir = tmp_path / "run"
+def _start_async_run(run_dir: Path) -> subprocess.Popen:
     command = [sys.executable, "-m", "muzero.cli", "train", str(CONFIG), "--run-dir", str(run_dir)]
     for item in [*SMALL, "selfplay.num_actors=1", "training.training_steps=100000"]:
         command += ["--set", item]
-    process = subprocess.Popen(
+    return subprocess.Popen(
         command,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
-    # Generous: on a loaded machine the learner may take minutes to reach 40 steps.
+
+
+def _wait_for_step(run_dir: Path, step: int) -> None:
+    # Generous: on a loaded machine the learner may take minutes to reach the step.
     deadline = time.time() + 300
     while time.time() < deadline:
         checkpoint = latest_checkpoint(run_dir / "checkpoints")
-        if checkpoint is not None and load_checkpoint(checkpoint)["step"] >= 40:
-            break
+        if checkpoint is not None and load_checkpoint(checkpoint)["step"] >= step:
+            return
         time.sleep(0.5)
-    process.send_signal(signal.SIGINT)
+
+
+@pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_async_run_with_an_actor_process_and_clean_interrupt(tmp_path, stop_signal):
+    """The default mode: actor processes meet the learner in the run directory; Ctrl-C or kill
+    stops it with a final checkpoint."""
+    run_dir = tmp_path / "run"
+    process = _start_async_run(run_dir)
+    _wait_for_step(run_dir, 40)
+    process.send_signal(stop_signal)
     output = process.communicate(timeout=60)[0].decode()
     assert process.returncode == 0, output
+    assert "interrupted" in output
     final = load_checkpoint(latest_checkpoint(run_dir / "checkpoints"))
     assert final["step"] >= 40
     assert not list((run_dir / "replay").glob("*.tmp")), "actors closed their segments"
     records, warnings = load_directory(run_dir / "replay")
     assert records and not warnings
+
+
+def _running(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state not in ("Z", "X")  # an unreaped zombie has exited
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+def test_actors_leave_when_the_learner_is_killed(tmp_path):
+    run_dir = tmp_path / "run"
+    process = _start_async_run(run_dir)
+    _wait_for_step(run_dir, 5)
+    # Segment names carry the actor's pid: actor{index}-{pid}-{seq}.
+    (segment, *_) = sorted((run_dir / "replay").glob("actor0-*"))
+    actor_pid = int(segment.name.split("-")[1])
+    assert _running(actor_pid)
+    process.kill()
+    process.communicate(timeout=60)
+    deadline = time.time() + 60
+    while _running(actor_pid) and time.time() < deadline:
+        time.sleep(0.2)
+    assert not _running(actor_pid), "the actor outlived its learner"
+
+
+def test_single_player_game_without_a_temperature_schedule_warns():
+    minatar = load_config(None, ["game.name=MinAtar/Breakout-v0"])
+    (warning,) = config_warnings(minatar)
+    assert "greedily after move 30" in warning and "temperature_schedule" in warning
+    sampled = load_config(
+        None, ["game.name=MinAtar/Breakout-v0", "selfplay.temperature_schedule=[[0, 1.0]]"]
+    )
+    assert config_warnings(sampled) == []
+    assert config_warnings(load_config(None, ["game.name=tictactoe"])) == []
