@@ -6,6 +6,7 @@ import pytest
 
 from games.gym_env import is_gym_id
 from muzero.config import ConfigError, RunConfig, load_config, to_toml
+from muzero.train import config_warnings
 
 CONFIGS = sorted(Path(__file__).parent.parent.joinpath("configs").glob("*.toml"))
 
@@ -91,7 +92,8 @@ def test_known_bounds_property():
 def test_single_player_configs_sample_every_move(path):
     # temperature_moves is a board-game rule: T = 0 after move 30 of a 2,000-step episode leaves
     # self-play greedy for the rest of it, which stopped MinAtar Freeway and Seaquest exploring.
+    # The rule itself lives in `config_warnings`, which `muzero train` prints.
     config = load_config(path)
+    assert config_warnings(config) == [], f"{path.name} needs a temperature_schedule"
     if is_gym_id(config.game.name):
-        assert config.selfplay.temperature_schedule, f"{path.name} needs a temperature_schedule"
         assert all(t > 0 for _, t in config.selfplay.temperature_schedule)
