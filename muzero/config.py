@@ -98,6 +98,10 @@ class SearchConfig:
     maxvisit_init: float = field(default=50.0, metadata=_range(0.0))
     value_scale: float = field(default=0.1, metadata=_range(0.0))
     rescale_values: bool = True
+    # The smallest Q range that min-max rescaling divides by. mctx's 1e-8 stretches any spread
+    # of Q, however small (the noise of a model that has seen few rewards), to sigma steps of 5
+    # logits, which the policy then learns; EfficientZero's min-max floors its range at 0.01.
+    rescale_epsilon: float = field(default=1e-8, metadata=_range(0.0, lo_open=True))
 
     @property
     def known_bounds(self) -> tuple[float, float] | None:

@@ -210,6 +210,22 @@ def test_sigma_constant_q_does_not_divide_by_zero() -> None:
     assert np.all(got == 0.0)
 
 
+def test_sigma_rescale_epsilon_floors_the_range() -> None:
+    # Q values 5e-8 apart: mctx's 1e-8 floor stretches them to the full sigma range; a floor of
+    # 0.1 leaves them near 0. A range above the floor is unaffected.
+    q = np.array([0.3, 0.3 + 3e-8, 0.3 - 2e-8])
+    visits, prior = np.ones(3, int), np.full(3, 1 / 3)
+    kw = dict(maxvisit_init=50, value_scale=0.1, rescale=True)
+    assert sigma_completed_q(0.3, q, visits, prior, **kw) == pytest.approx([2.04, 5.1, 0.0])
+    floored = sigma_completed_q(0.3, q, visits, prior, rescale_epsilon=0.1, **kw)
+    assert floored == pytest.approx((50 + 1) * 0.1 * (q - q.min()) / 0.1)
+    assert floored.max() < 1e-5
+    wide = np.array([0.0, 0.5, 0.2])
+    assert sigma_completed_q(0.3, wide, visits, prior, rescale_epsilon=0.1, **kw) == pytest.approx(
+        5.1 * wide / 0.5
+    )
+
+
 # --- noise and acting ----------------------------------------------------------------------------
 
 

@@ -142,6 +142,7 @@ def gumbel_simulate(
     maxvisit_init: float,
     value_scale: float,
     rescale: bool,
+    rescale_epsilon: float,
     sigma: np.ndarray,
     policy: np.ndarray,
 ) -> None:
@@ -176,7 +177,7 @@ def gumbel_simulate(
             )
             sigma_completed_q_at(
                 v_mix, children_q, children_visits, children_prior, root_legal, b, node, at_root,
-                maxvisit_init, value_scale, rescale, sigma,
+                maxvisit_init, value_scale, rescale, rescale_epsilon, sigma,
             )  # fmt: skip
             if at_root:
                 action = gumbel_root_action(
@@ -208,6 +209,7 @@ def gumbel_root_outputs(
     maxvisit_init: float,
     value_scale: float,
     rescale: bool,
+    rescale_epsilon: float,
     policy_target: np.ndarray,
     action: np.ndarray,
 ) -> None:
@@ -225,7 +227,7 @@ def gumbel_root_outputs(
         )
         sigma_completed_q_at(
             v_mix, children_q, children_visits, children_prior, root_legal, b, 0, True,
-            maxvisit_init, value_scale, rescale, sigma,
+            maxvisit_init, value_scale, rescale, rescale_epsilon, sigma,
         )  # fmt: skip
         improved_policy_at(children_logprior, sigma, root_legal, b, 0, True, policy)
         most = -1
@@ -272,7 +274,7 @@ def gumbel_search(
     table = considered_visit_table(max_considered, num_simulations)
     params = (
         _sign_discount(discount, two_player), gumbel, table, num_considered,
-        config.maxvisit_init, config.value_scale, config.rescale_values,
+        config.maxvisit_init, config.value_scale, config.rescale_values, config.rescale_epsilon,
         np.empty(num_actions), np.empty(num_actions),
     )  # fmt: skip
     policy_target = np.empty((batch, num_actions), np.float32)
@@ -283,7 +285,8 @@ def gumbel_search(
         gumbel_root_outputs(
             tree.children_visits, tree.children_q, tree.children_prior, tree.children_logprior,
             tree.node_raw_value, tree.root_legal, gumbel, greedy, config.maxvisit_init,
-            config.value_scale, config.rescale_values, policy_target, action,
+            config.value_scale, config.rescale_values, config.rescale_epsilon, policy_target,
+            action,
         )  # fmt: skip
         visits, root_value, q_values = root_statistics(tree)
     return SearchResult(

@@ -17,7 +17,7 @@ from ._jit import njit, njit_inline
 # Floor on the prior of a visited action: keeps the mixed value finite when every visited action
 # has a prior that underflowed to 0 (mctx does the same).
 _TINY = np.finfo(np.float64).tiny
-# Smallest range that min-max rescaling divides by (mctx's epsilon).
+# Default smallest range that min-max rescaling divides by (mctx's epsilon).
 RESCALE_EPSILON = 1e-8
 
 
@@ -62,13 +62,14 @@ def sigma_completed_q_at(
     maxvisit_init: float,
     value_scale: float,
     rescale: bool,
+    rescale_epsilon: float,
     out: np.ndarray,
 ) -> None:
     """out[a] = sigma(completedQ(a)) = (maxvisit_init + max_b N(b)) * value_scale * completedQ(a).
 
     completedQ is q(a) where visited and v_mix (`mixed_value_at`) elsewhere (G5); with `rescale`
     it is first min-max rescaled to [0, 1] over the node's actions (G4), over the legal ones
-    (`legal[b]`) when `use_mask` (the root). [A].
+    (`legal[b]`) when `use_mask` (the root), dividing by at least `rescale_epsilon`. [A].
     """
     num_actions = children_q.shape[2]
     lo = np.inf
@@ -85,7 +86,7 @@ def sigma_completed_q_at(
         max_visits = max(max_visits, visits)
     scale = (maxvisit_init + max_visits) * value_scale
     if rescale:
-        inv_range = 1.0 / max(hi - lo, RESCALE_EPSILON)
+        inv_range = 1.0 / max(hi - lo, rescale_epsilon)
         for a in range(num_actions):
             out[a] = (out[a] - lo) * inv_range * scale
     else:
@@ -138,12 +139,14 @@ def _sigma_1d(
     maxvisit_init: float,
     value_scale: float,
     rescale: bool,
+    rescale_epsilon: float,
 ) -> np.ndarray:
     out = np.empty(q.shape[2], np.float64)
     v_mix = mixed_value_at(raw_value, q, visits, prior, 0, 0)
     sigma_completed_q_at(
-        v_mix, q, visits, prior, legal, 0, 0, True, maxvisit_init, value_scale, rescale, out
-    )
+        v_mix, q, visits, prior, legal, 0, 0, True, maxvisit_init, value_scale, rescale,
+        rescale_epsilon, out,
+    )  # fmt: skip
     return out
 
 
@@ -178,6 +181,7 @@ def sigma_completed_q(
     maxvisit_init: float,
     value_scale: float,
     rescale: bool,
+    rescale_epsilon: float = RESCALE_EPSILON,
     legal: np.ndarray | None = None,
 ) -> np.ndarray:
     """sigma(completedQ) of one node from [A] arrays, over the `legal` actions if given. -> [A]."""
@@ -185,5 +189,5 @@ def sigma_completed_q(
     legal2 = np.ones((1, q3.shape[2]), np.bool_) if legal is None else legal.reshape(1, -1)
     return _sigma_1d(
         float(raw_value), q3, visits3, prior3, np.ascontiguousarray(legal2, np.bool_),
-        maxvisit_init, value_scale, rescale,
+        maxvisit_init, value_scale, rescale, float(rescale_epsilon),
     )  # fmt: skip
