@@ -176,7 +176,12 @@ def reference_puct(
 
 
 def _completed_sigma(
-    node: Node, sd: float, legal: list[bool] | None, maxvisit_init: float, value_scale: float
+    node: Node,
+    sd: float,
+    legal: list[bool] | None,
+    maxvisit_init: float,
+    value_scale: float,
+    epsilon: float = 1e-8,
 ) -> list[float]:
     """sigma(completedQ) per G4/G5 with min-max rescaling (mctx defaults)."""
     num_actions = len(node.prior)
@@ -196,7 +201,7 @@ def _completed_sigma(
     completed = [q[a] if visits[a] else v_mix for a in range(num_actions)]
     counted = [completed[a] for a in range(num_actions) if legal is None or legal[a]]
     lo, hi = min(counted), max(counted)
-    rescaled = [(c - lo) / max(hi - lo, 1e-8) for c in completed]
+    rescaled = [(c - lo) / max(hi - lo, epsilon) for c in completed]
     return [(maxvisit_init + max(visits)) * value_scale * r for r in rescaled]
 
 
@@ -211,6 +216,7 @@ def reference_gumbel(
     max_num_considered: int = 16,
     maxvisit_init: float = 50.0,
     value_scale: float = 0.1,
+    epsilon: float = 1e-8,
 ) -> tuple[list[int], list[float], int]:
     """(root visits, improved policy, action) of Gumbel MuZero (G1-G7) from root b."""
     sd = -discount if two_player else discount
@@ -226,7 +232,7 @@ def reference_gumbel(
         ]
 
     for k in range(num_simulations):
-        sigma = _completed_sigma(root, sd, legal, maxvisit_init, value_scale)
+        sigma = _completed_sigma(root, sd, legal, maxvisit_init, value_scale, epsilon)
         visits = visits_of(root)
         candidates = [a for a in range(num_actions) if legal[a] and visits[a] == schedule[k]]
         scores = [gumbel[a] + log_prior[a] + sigma[a] for a in candidates]
@@ -235,7 +241,7 @@ def reference_gumbel(
         while action in node.children:
             node = node.children[action]
             search_path.append(node)
-            sigma = _completed_sigma(node, sd, None, maxvisit_init, value_scale)
+            sigma = _completed_sigma(node, sd, None, maxvisit_init, value_scale, epsilon)
             improved = softmax([node.logits[a] + sigma[a] for a in range(num_actions)])
             visits = visits_of(node)
             scores = [improved[a] - visits[a] / (1 + sum(visits)) for a in range(num_actions)]
@@ -247,7 +253,7 @@ def reference_gumbel(
         _backup(search_path, child.raw_value, sd, None)
 
     visits = visits_of(root)
-    sigma = _completed_sigma(root, sd, legal, maxvisit_init, value_scale)
+    sigma = _completed_sigma(root, sd, legal, maxvisit_init, value_scale, epsilon)
     improved = softmax(
         [log_prior[a] + sigma[a] if legal[a] else 0.0 for a in range(num_actions)], legal
     )
@@ -316,13 +322,17 @@ def test_puct_matches_reference(
 
 @pytest.mark.parametrize(("two_player", "discount"), [(False, 1.0), (False, 0.9), (True, 1.0)])
 @pytest.mark.parametrize("noise", [False, True])
-def test_gumbel_matches_reference(two_player: bool, discount: float, noise: bool) -> None:
+@pytest.mark.parametrize("epsilon", [1e-8, 0.5])
+def test_gumbel_matches_reference(
+    two_player: bool, discount: float, noise: bool, epsilon: float
+) -> None:
     batch, num_simulations = 5, 30
     for seed in range(6):
         num_actions = 2 + seed % 6
         config = SearchConfig(
-            algorithm="gumbel", num_simulations=num_simulations, max_num_considered_actions=4
-        )
+            algorithm="gumbel", num_simulations=num_simulations, max_num_considered_actions=4,
+            rescale_epsilon=epsilon,
+        )  # fmt: skip
         model = PathModel(seed, num_actions)
         legal = random_legal(np.random.default_rng(seed), batch, num_actions)
         result = gumbel_search(
@@ -335,7 +345,7 @@ def test_gumbel_matches_reference(two_player: bool, discount: float, noise: bool
         for b in range(batch):
             visits, improved, action = reference_gumbel(
                 model, b, legal[b].tolist(), num_simulations, discount, two_player,
-                gumbel[b].tolist(), max_num_considered=4,
+                gumbel[b].tolist(), max_num_considered=4, epsilon=epsilon,
             )  # fmt: skip
             assert result.visit_counts[b].tolist() == visits, (seed, b)
             assert result.policy_target[b] == pytest.approx(improved, abs=1e-6)
