@@ -74,6 +74,10 @@ class NetworkConfig:
     reward_head: Literal["scalar", "categorical"] = "scalar"
     support_size: int = field(default=300, metadata=_range(1))  # bins -support..support
     transform_epsilon: float = field(default=0.001, metadata=_range(0.0))
+    # EfficientZero's SimSiam projector (FIDELITY E1; EZ: 1024 and 512); 0 builds none. Needed
+    # by training.consistency_loss_weight > 0.
+    projection_size: int = field(default=0, metadata=_range(0))  # projector width and output
+    predictor_hidden_size: int = field(default=0, metadata=_range(0))  # 0: projection_size / 2
 
 
 @dataclass(frozen=True)
@@ -175,6 +179,10 @@ class TrainingConfig:
     value_loss_weight: float = field(default=1.0, metadata=_range(0.0))
     reward_loss_weight: float = field(default=1.0, metadata=_range(0.0))
     policy_loss_weight: float = field(default=1.0, metadata=_range(0.0))
+    # EfficientZero's temporal consistency (FIDELITY E1; EZ 2): negative cosine similarity
+    # between g's unrolled states and h of the real observations, through network's projector.
+    # 0 (the MuZero paper) skips it.
+    consistency_loss_weight: float = field(default=0.0, metadata=_range(0.0))
     checkpoint_interval: int = field(default=100, metadata=_range(1))
     # Training steps per new self-play position; 0 lets both sides run free.
     train_ratio: float = field(default=0.0, metadata=_range(0.0))
@@ -330,9 +338,22 @@ def _merge(base: dict, path: list[str], value: Any) -> None:
     node[path[-1]] = value
 
 
-def from_dict(data: typing.Mapping, source: str = "<dict>") -> RunConfig:
-    """Build and validate a RunConfig from nested dictionaries (as TOML gives them)."""
-    return _build(RunConfig, data, "", source)
+def _check_across_sections(config: RunConfig, source: str) -> None:
+    """Checks that tie keys of different sections together."""
+    if config.training.consistency_loss_weight > 0 and config.network.projection_size == 0:
+        raise ConfigError(
+            f"{source}: 'training.consistency_loss_weight' > 0 needs a projector: set "
+            "'network.projection_size' (EfficientZero: 1024)"
+        )
+
+
+def from_dict(data: typing.Mapping, source: str = "<dict>", complete: bool = True) -> RunConfig:
+    """Build and validate a RunConfig from nested dictionaries (as TOML gives them); `complete`
+    False skips the checks across sections (overrides still to come may settle them)."""
+    config = _build(RunConfig, data, "", source)
+    if complete:
+        _check_across_sections(config, source)
+    return config
 
 
 def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] = ()) -> RunConfig:
@@ -349,7 +370,8 @@ def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] 
         except tomllib.TOMLDecodeError as e:
             raise ConfigError(f"{source}: not valid TOML: {e}") from None
         data.setdefault("name", path.stem)
-    base = from_dict(data, source)  # report file errors against the file alone
+    # Report the file's own errors against the file alone.
+    base = from_dict(data, source, complete=not overrides)
     if not overrides:
         return base
     for text in overrides:

@@ -2,6 +2,7 @@
 
 Loss per sample, with k = 0..K over the unroll:
     l = sum_k s_k [l^p(pi_{t+k}, p^k) + l^v(z_{t+k}, v^k)] + sum_{k>=1} s_k l^r(u_{t+k}, r^k)
+(plus, optionally, lambda sum_{k>=1} s_k l^c for EfficientZero's consistency, FIDELITY E1)
 where s_0 = 1 and s_k = 1/K for recurrent steps (pc1), the gradient into each hidden state is
 halved at the start of every dynamics step after the first (pc1 `scale_gradient`), and the batch
 is reduced by the mean weighted by importance weights (4.11). With SGD and Adam, weight decay is
@@ -20,7 +21,7 @@ import torch
 
 from muzero.config import TrainingConfig
 from muzero.networks import MuZeroNetwork
-from muzero.replay.buffer import Batch
+from muzero.replay.buffer import Batch, ReplayBuffer
 
 
 class NonFiniteLossError(RuntimeError):
@@ -30,6 +31,13 @@ class NonFiniteLossError(RuntimeError):
 def scale_gradient(x: torch.Tensor, scale: float) -> torch.Tensor:
     """Identity in the forward pass; multiplies the gradient by `scale` in the backward pass."""
     return x * scale + x.detach() * (1.0 - scale)
+
+
+def negative_cosine_similarity(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """-cos(x, y) [N] of vectors x, y [N, D] (EfficientZero's consistency loss, FIDELITY E1)."""
+    x = torch.nn.functional.normalize(x, dim=-1, eps=1e-5)
+    y = torch.nn.functional.normalize(y, dim=-1, eps=1e-5)
+    return -(x * y).sum(-1)
 
 
 def policy_cross_entropy(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -46,10 +54,44 @@ class LossOutput:
     reward: float
     policy: float
     priority: np.ndarray  # [B] |v^0 - z_t|, for refreshing priorities
+    consistency: float = 0.0
 
 
-def _has_batch_norm(module: torch.nn.Module) -> bool:
-    return any(isinstance(m, torch.nn.modules.batchnorm._BatchNorm) for m in module.modules())
+def _has_batch_norm(network: MuZeroNetwork) -> bool:
+    """Whether f (the policy and value nets, else the whole module) holds batch norm; the
+    projector's does not count, as it never sees f's stacked call."""
+    nets = [getattr(network, n) for n in ("policy_net", "value_net") if hasattr(network, n)]
+    return any(
+        isinstance(m, torch.nn.modules.batchnorm._BatchNorm)
+        for net in nets or [network]
+        for m in net.modules()
+    )
+
+
+def consistency_loss(
+    network: MuZeroNetwork,
+    unrolled: torch.Tensor,
+    next_observation: torch.Tensor,
+    mask: torch.Tensor,
+) -> torch.Tensor:
+    """EfficientZero's temporal consistency [K, B] (FIDELITY E1): -cos between the predictor on
+    the projected unrolled states `unrolled` [K, B, *latent] and the projection of h on the real
+    observations `next_observation` [B, K, *obs], whose branch has no gradient (SimSiam).
+
+    Only the real states, `mask` [K, B] = 1, enter the projector: its batch norm would otherwise
+    pool the padding past episode ends into every sample's statistics. The rest are 0.
+    """
+    num_unroll, batch = unrolled.shape[:2]
+    real = mask.flatten() > 0  # [K * B], k-major as the flattened states
+    loss = torch.zeros(num_unroll * batch, device=unrolled.device)
+    if int(real.sum()) < 2:  # batch norm needs two samples
+        return loss.view(num_unroll, batch)
+    with torch.no_grad():
+        target_obs = next_observation.transpose(0, 1).flatten(0, 1)[real]  # [N, *obs]
+        target = network.project(network.representation(target_obs), online=False)
+    online = network.project(unrolled.flatten(0, 1)[real], online=True)
+    loss = loss.masked_scatter(real, negative_cosine_similarity(online, target))
+    return loss.view(num_unroll, batch)
 
 
 def unrolled_loss(
@@ -103,6 +145,19 @@ def unrolled_loss(
         reward_loss = (step_scale[1:] * step_reward_loss).sum(0)
     else:
         reward_loss = torch.zeros_like(value_loss)
+    if config.consistency_loss_weight > 0 and num_unroll > 0:
+        if batch.next_observation is None:
+            raise ValueError(
+                "training.consistency_loss_weight > 0 needs batches with next_observation: "
+                "sample them with buffer.sample(..., next_observations=True)"
+            )
+        # Only real states t+k have an observation to compare with.
+        per_step = consistency_loss(
+            network, torch.stack(hiddens[1:]), tensor(batch.next_observation), policy_mask[1:]
+        )
+        consistency = (step_scale[1:] * per_step).sum(0)
+    else:
+        consistency = torch.zeros_like(value_loss)
     value_0 = network.value_head.to_scalar(value_logits[0].detach())
     priority = (value_0 - z[0]).abs().cpu().numpy()
 
@@ -110,8 +165,12 @@ def unrolled_loss(
         return (per_sample * weight).mean()
 
     v, r, p = reduce(value_loss), reduce(reward_loss), reduce(policy_loss)
+    c = reduce(consistency)
     total = (
-        config.value_loss_weight * v + config.reward_loss_weight * r + config.policy_loss_weight * p
+        config.value_loss_weight * v
+        + config.reward_loss_weight * r
+        + config.policy_loss_weight * p
+        + config.consistency_loss_weight * c
     )
     return LossOutput(
         total=total,
@@ -119,6 +178,17 @@ def unrolled_loss(
         reward=float(r.detach()),
         policy=float(p.detach()),
         priority=priority,
+        consistency=float(c.detach()),
+    )
+
+
+def sample_batch(buffer: ReplayBuffer, config: TrainingConfig, rng: np.random.Generator) -> Batch:
+    """A batch of `config.batch_size` K-step windows with what the configured losses need."""
+    return buffer.sample(
+        config.batch_size,
+        config.num_unroll_steps,
+        rng,
+        next_observations=config.consistency_loss_weight > 0,
     )
 
 
@@ -203,5 +273,10 @@ class Learner:
             "value_loss": loss.value,
             "reward_loss": loss.reward,
             "policy_loss": loss.policy,
+            **(
+                {"consistency_loss": loss.consistency}
+                if self.config.consistency_loss_weight
+                else {}
+            ),
             "lr": lr,
         }

@@ -44,7 +44,7 @@ from muzero.config import ConfigError, RunConfig, load_config, to_toml
 from muzero.environment import build_network, make_game
 from muzero.evaluate import evaluate_both_seats, evaluate_episodes
 from muzero.inference import NetworkSearch
-from muzero.learner import Learner
+from muzero.learner import Learner, sample_batch
 from muzero.networks import MuZeroNetwork
 from muzero.replay.buffer import ReplayBuffer
 from muzero.replay.store import DirectoryTailer, GameWriter, load_directory
@@ -180,8 +180,11 @@ class Progress:
         if "loss" in losses:
             loss = (
                 f"loss {losses['loss']:.4f} (v {losses.get('value_loss', 0):.3f} "
-                f"r {losses.get('reward_loss', 0):.3f} p {losses.get('policy_loss', 0):.3f})"
+                f"r {losses.get('reward_loss', 0):.3f} p {losses.get('policy_loss', 0):.3f}"
             )
+            if "consistency_loss" in losses:
+                loss += f" c {losses['consistency_loss']:.3f}"
+            loss += ")"
         else:
             loss = "loss - (waiting for data)"
         line = (
@@ -379,7 +382,7 @@ class TrainingSession:
     def train_step(self) -> None:
         """Sample a batch, take one gradient step, checkpoint and log when due."""
         t = self.config.training
-        batch = self.buffer.sample(t.batch_size, t.num_unroll_steps, self.rng)
+        batch = sample_batch(self.buffer, t, self.rng)
         self.losses = self.learner.train_step(batch)
         if self.config.replay.prioritized:
             self.buffer.update_priorities(batch.index, self.learner.last_priority)

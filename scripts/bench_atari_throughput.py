@@ -31,7 +31,7 @@ from benchlib import train_for
 from muzero.config import load_config
 from muzero.environment import build_network, make_game
 from muzero.inference import NetworkSearch
-from muzero.learner import Learner
+from muzero.learner import Learner, sample_batch
 from muzero.replay.store import load_directory
 from muzero.runtime import configure_torch
 from muzero.selfplay import SelfPlayActor
@@ -64,10 +64,10 @@ def measure(config, device: str, moves: int, steps: int) -> dict:
     learner = Learner(network, config.training, device)
     rng = np.random.default_rng(0)
     t = config.training
-    learner.train_step(buffer.sample(t.batch_size, t.num_unroll_steps, rng))  # warm-up
+    learner.train_step(sample_batch(buffer, t, rng))  # warm-up
     start = time.perf_counter()
     for _ in range(steps):
-        learner.train_step(buffer.sample(t.batch_size, t.num_unroll_steps, rng))
+        learner.train_step(sample_batch(buffer, t, rng))
     if device.startswith("cuda"):
         torch.cuda.synchronize()
     learn_seconds = time.perf_counter() - start

@@ -16,7 +16,7 @@ import numpy as np
 import games
 from muzero.config import load_config
 from muzero.environment import build_network
-from muzero.learner import Learner
+from muzero.learner import Learner, sample_batch
 from muzero.replay.records import GameRecord
 from muzero.runtime import configure_torch
 from muzero.train import make_buffer
@@ -71,12 +71,12 @@ def main() -> None:
     rng = np.random.default_rng(0)
     t = config.training
     for _ in range(10):  # warm-up
-        learner.train_step(buffer.sample(t.batch_size, t.num_unroll_steps, rng))
+        learner.train_step(sample_batch(buffer, t, rng))
     rates = []
     for _ in range(args.repeats):
         start = time.perf_counter()
         for _ in range(args.steps):
-            learner.train_step(buffer.sample(t.batch_size, t.num_unroll_steps, rng))
+            learner.train_step(sample_batch(buffer, t, rng))
         rates.append(args.steps / (time.perf_counter() - start))
     steps_per_s = statistics.median(rates)
     print(

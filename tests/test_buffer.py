@@ -50,6 +50,21 @@ def test_window_with_absorbing_states():
         assert batch.target_policy[i, 0].sum() == 1
 
 
+def test_next_observations_follow_the_sampled_position():
+    buffer = make_buffer()
+    buffer.add(make_game(4))
+    buffer.add(make_game(6, offset=100))
+    batch = buffer.sample(64, 3, np.random.default_rng(4), next_observations=True)
+    assert batch.next_observation.shape == (64, 3, 1)
+    t = batch.observation[:, 0]
+    for k in range(1, 4):
+        inside = batch.policy_mask[:, k] == 1
+        # Observations encode the step (plus the game's offset): t + k inside the game.
+        np.testing.assert_array_equal(batch.next_observation[inside, k - 1, 0], t[inside] + k)
+    assert (batch.policy_mask[:, 1:] == 0).any()  # some windows ran past a game's end
+    assert buffer.sample(8, 3, np.random.default_rng(4)).next_observation is None
+
+
 def test_truncated_game_masks_values_past_the_cut():
     buffer = make_buffer(td_steps=2)
     buffer.add(make_game(3, terminated=False))
@@ -111,9 +126,16 @@ def test_symmetry_augmentation_is_consistent_with_the_rules():
             policy_targets=policy,
         )
     )
-    batch = buffer.sample(200, 1, rng)
+    batch = buffer.sample(200, 1, rng, next_observations=True)
     seen = set()
     for i in range(200):
+        if batch.policy_mask[i, 1]:
+            # The next observation went through the same symmetry: it is the transformed board
+            # after the transformed move, seen by the other player.
+            obs, nxt = batch.observation[i], batch.next_observation[i, 0]
+            after = (obs[0] - obs[1]).ravel().copy()
+            after[batch.actions[i, 0]] = 1
+            np.testing.assert_array_equal((nxt[0] - nxt[1]).ravel(), -after)
         # The one-hot policy at k=0 must point at the transformed action actually played.
         assert batch.target_policy[i, 0].argmax() == batch.actions[i, 0]
         obs = batch.observation[i]

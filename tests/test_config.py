@@ -97,3 +97,12 @@ def test_single_player_configs_sample_every_move(path):
     assert config_warnings(config) == [], f"{path.name} needs a temperature_schedule"
     if is_gym_id(config.game.name):
         assert all(t > 0 for _, t in config.selfplay.temperature_schedule)
+
+
+def test_consistency_loss_needs_a_projector(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[training]\nconsistency_loss_weight = 2.0\n")
+    with pytest.raises(ConfigError, match=r"bad\.toml.*consistency_loss_weight.*projection_size"):
+        load_config(path)
+    config = load_config(path, ["network.projection_size=64"])
+    assert config.network.projection_size == 64

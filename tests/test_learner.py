@@ -1,5 +1,7 @@
 """The unrolled loss: 1/K scaling, halved dynamics gradients, masks (FIDELITY 4.4-4.8, 8.5)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -10,6 +12,7 @@ from muzero.learner import (
     Learner,
     NonFiniteLossError,
     make_optimizer,
+    negative_cosine_similarity,
     scale_gradient,
     unrolled_loss,
 )
@@ -190,3 +193,77 @@ def test_adam_l2_pulls_every_weight_by_about_lr():
     layer, weight, bias = _decay_one_step("adam")
     torch.testing.assert_close(layer.weight.detach(), weight - 0.01 * weight.sign())
     torch.testing.assert_close(layer.bias.detach(), bias - 0.01 * bias.sign())
+
+
+def test_negative_cosine_similarity_golden_values():
+    x = torch.tensor([[1.0, 0.0], [2.0, 0.0], [0.0, 3.0], [1.0, 2.0]])
+    y = torch.tensor([[1.0, 1.0], [-3.0, 0.0], [5.0, 0.0], [2.0, 4.0]])
+    expected = torch.tensor([-(0.5**0.5), 1.0, 0.0, -1.0])
+    torch.testing.assert_close(negative_cosine_similarity(x, y), expected)
+
+
+def consistency_setup(weight: float = 1.0):
+    """A projector network, a batch with next observations and a consistency-only config."""
+    torch.manual_seed(0)
+    network = MuZeroNetwork((2, 3, 3), 9, NetworkConfig(backbone="mlp", projection_size=16))
+    batch = real_batch()
+    rng = np.random.default_rng(1)
+    batch.next_observation = rng.integers(0, 2, (8, K, 2, 3, 3)).astype(np.int8)
+    config = TrainingConfig(
+        num_unroll_steps=K,
+        value_loss_weight=0.0,
+        reward_loss_weight=0.0,
+        policy_loss_weight=0.0,
+        consistency_loss_weight=weight,
+    )
+    return network, batch, config
+
+
+def test_consistency_target_branch_carries_no_gradient(monkeypatch):
+    """SimSiam's stop-gradient: the loss's gradients equal those with the target branch
+    replaced by constants; without the stop-gradient h would also get the target's share."""
+    network, batch, config = consistency_setup()
+    loss = unrolled_loss(network, batch, config)
+    network.zero_grad()
+    loss.total.backward()
+    got = [p.grad.clone() for p in network.repr_net.parameters()]
+    with torch.no_grad():
+        obs = torch.as_tensor(batch.next_observation).transpose(0, 1).flatten(0, 1)
+        constant = network.project(network.representation(obs), online=False)
+    project = network.project
+    monkeypatch.setattr(
+        network, "project", lambda h, online: project(h, online) if online else constant
+    )
+    network.zero_grad()
+    unrolled_loss(network, batch, config).total.backward()
+    ref = [p.grad for p in network.repr_net.parameters()]
+    assert any(float(g.abs().sum()) > 0 for g in got)
+    for g, r in zip(got, ref, strict=True):
+        torch.testing.assert_close(g, r)
+
+
+def test_consistency_is_masked_past_the_end():
+    network, batch, config = consistency_setup()
+    batch.policy_mask[:, 1:] = 0
+    assert unrolled_loss(network, batch, config).consistency == 0.0
+    batch.policy_mask[:, 2:] = 0
+    batch.policy_mask[:, 1] = 1
+    before = unrolled_loss(network, batch, config).consistency
+    batch.next_observation[:, 1:] = 1 - batch.next_observation[:, 1:]  # only masked steps
+    assert unrolled_loss(network, batch, config).consistency == pytest.approx(before, rel=1e-6)
+
+
+def test_consistency_training_aligns_unrolled_and_observed_states():
+    network, batch, config = consistency_setup()
+    learner = Learner(network, dataclasses.replace(config, learning_rate=0.001))
+    first = learner.train_step(batch)["consistency_loss"]
+    for _ in range(200):
+        last = learner.train_step(batch)["consistency_loss"]
+    assert first > -0.2 and last < -0.5  # mean cosine similarity from about 0 to over 0.5
+
+
+def test_consistency_needs_next_observations():
+    network, batch, config = consistency_setup()
+    batch.next_observation = None
+    with pytest.raises(ValueError, match="next_observations=True"):
+        unrolled_loss(network, batch, config)

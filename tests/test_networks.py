@@ -90,3 +90,22 @@ def test_heads_losses():
     logits[0, 5] = 0.0  # all mass on bin 0
     assert float(cat.to_scalar(logits)) == pytest.approx(0.0, abs=1e-6)
     assert float(cat.loss(logits, torch.tensor([0.0]))) == pytest.approx(0.0, abs=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("backbone", "shape"), [("mlp", (2, 3, 3)), ("conv", (4, 10, 10)), ("resnet", (2, 3, 3))]
+)
+def test_projection_shapes(backbone, shape):
+    config = NetworkConfig(backbone=backbone, projection_size=12, predictor_hidden_size=5)
+    network = MuZeroNetwork(shape, 4, config)
+    hidden = network.representation(torch.rand(6, *shape))
+    assert network.project(hidden, online=False).shape == (6, 12)
+    assert network.project(hidden, online=True).shape == (6, 12)
+    assert network.projection_predictor[0].out_features == 5
+
+
+def test_project_without_projector_says_which_key():
+    network = MuZeroNetwork((2, 3, 3), 4, NetworkConfig(backbone="mlp"))
+    assert network.projector is None
+    with pytest.raises(ValueError, match="network.projection_size"):
+        network.project(torch.rand(2, 64), online=False)

@@ -88,9 +88,12 @@ def test_sequences_cover_each_step_once_with_the_actors_stacks():
     seen_set = {s.tobytes() for s in flat_seen}
     assert all(s.tobytes() in seen_set for s in stacks)  # every sampled stack the actor saw
     assert len(index) == sum(r.length - r.context - r.lookahead for r in records)
-    batch = buffer.sample(16, 1, np.random.default_rng(1))
+    batch = buffer.sample(16, 1, np.random.default_rng(1), next_observations=True)
     assert batch.observation.shape == (16, 15, 10, 10)
     assert all(buffer._sampleable.view[batch.index])
+    # The stacks at t+1 (consistency targets) are the ones the actor saw at that move too.
+    following = batch.next_observation[batch.policy_mask[:, 1] == 1, 0]
+    assert len(following) and all(s.tobytes() in seen_set for s in following)
 
 
 def test_uniform_sampling_skips_context_and_lookahead():

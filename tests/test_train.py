@@ -62,6 +62,22 @@ def test_sync_run_is_reproducible(tmp_path):
         assert torch.equal(p, q)
 
 
+def test_sync_run_with_the_consistency_loss(tmp_path):
+    """EfficientZero's consistency end to end: batches carry next observations (with the
+    config's symmetry augmentation on), the loss falls below 0 and is logged."""
+    config = small_config(
+        "training.training_steps=100",
+        "network.projection_size=32",
+        "training.consistency_loss_weight=2.0",
+    )
+    session = run_training(config, tmp_path / "run", sync=True)
+    assert session.learner.step == 100
+    consistency = [m["consistency_loss"] for m in read_metrics(tmp_path / "run") if "loss" in m]
+    assert len(consistency) >= 100 and all(-1.0 <= c <= 1.0 for c in consistency)
+    # Mean cosine similarity from about 0 to over 0.2 (0.3 measured) in 100 steps.
+    assert sum(consistency[:10]) / 10 > -0.1 and sum(consistency[-10:]) / 10 < -0.2
+
+
 def test_resume_continues_step_count_optimizer_and_replay(tmp_path):
     run_dir = tmp_path / "run"
     first = run_training(small_config("training.training_steps=40"), run_dir, sync=True)

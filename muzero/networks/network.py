@@ -177,6 +177,9 @@ class MuZeroNetwork(nn.Module):
         for net, head in ((self.value_net, self.value_head), (self.reward_net, self.reward_head)):
             if head.kind == "categorical":
                 zero_last_linear(net)
+        self.projector = self.projection_predictor = None
+        if config.projection_size > 0:
+            self._build_projection(config)
 
     # -- construction --
 
@@ -233,6 +236,26 @@ class MuZeroNetwork(nn.Module):
             c.channels, c.head_channels, area, c.hidden_size, self.value_head.size
         )
 
+    def _build_projection(self, c: NetworkConfig) -> None:
+        # EfficientZero's SimSiam heads (FIDELITY E1): a 3-layer projector with batch norm,
+        # then a 2-layer predictor on the online branch only.
+        size = c.projection_size
+        hidden = c.predictor_hidden_size or max(size // 2, 1)
+        self.projector = nn.Sequential(
+            nn.Flatten(),
+            nn.Linear(math.prod(self.latent_shape), size),
+            nn.BatchNorm1d(size),
+            nn.ReLU(),
+            nn.Linear(size, size),
+            nn.BatchNorm1d(size),
+            nn.ReLU(),
+            nn.Linear(size, size),
+            nn.BatchNorm1d(size),
+        )
+        self.projection_predictor = nn.Sequential(
+            nn.Linear(size, hidden), nn.BatchNorm1d(hidden), nn.ReLU(), nn.Linear(hidden, size)
+        )
+
     # -- the three functions --
 
     def representation(self, observation: torch.Tensor) -> torch.Tensor:
@@ -260,6 +283,14 @@ class MuZeroNetwork(nn.Module):
     def prediction(self, hidden: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """f: hidden [B, *latent] -> (policy logits [B, A], value logits [B, V])."""
         return self.policy_net(hidden), self.value_net(hidden)
+
+    def project(self, hidden: torch.Tensor, online: bool) -> torch.Tensor:
+        """Hidden states [N, *latent] -> projections [N, projection_size]; `online` adds the
+        predictor (the dynamics branch of the consistency loss), the target branch has none."""
+        if self.projector is None:
+            raise ValueError("this network has no projector: set network.projection_size")
+        z = self.projector(hidden)
+        return self.projection_predictor(z) if online else z
 
     # -- inference --
 

@@ -36,6 +36,9 @@ class Batch:
     index: np.ndarray  # [B] int64 flat position indices, for priority updates
     # [B, K+1] float32: 0 where u_{t+k} lies past the cut of a truncated record (unknown, not 0)
     reward_mask: np.ndarray | None = None
+    # [B, K, *obs_shape] observations at t+1..t+K, for the consistency loss (else None); real
+    # where policy_mask[:, 1:] is 1
+    next_observation: np.ndarray | None = None
 
 
 class _Growable:
@@ -214,8 +217,23 @@ class ReplayBuffer:
         weight = (1.0 / (count * p[index])) ** self.config.priority_beta
         return index, (weight / weight.max()).astype(np.float32)
 
-    def sample(self, batch_size: int, num_unroll_steps: int, rng: np.random.Generator) -> Batch:
-        """Sample B positions and gather their K-step windows with absorbing states past the end."""
+    def _observations(self, pos: np.ndarray) -> np.ndarray:
+        """Network inputs [N, *obs_shape] at flat positions `pos` [N] (stacked when S > 1)."""
+        if self.stack_frames > 1:
+            return stack_from_flat(
+                self._obs.view, self._action.view, pos, self._offset.view[pos], self.stack_frames
+            )
+        return self._obs.view[pos]
+
+    def sample(
+        self,
+        batch_size: int,
+        num_unroll_steps: int,
+        rng: np.random.Generator,
+        next_observations: bool = False,
+    ) -> Batch:
+        """Sample B positions and gather their K-step windows with absorbing states past the end;
+        `next_observations` also gathers the observations at t+1..t+K."""
         if len(self) == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         index, weight = self._sample_indices(batch_size, rng)
@@ -237,15 +255,15 @@ class ReplayBuffer:
         action_inside = inside[:, :-1]
         random_actions = rng.integers(0, self.num_actions, size=action_inside.shape)
         actions = np.where(action_inside, self._action.view[pos[:, :-1]], random_actions)
-        if self.stack_frames > 1:
-            observation = stack_from_flat(
-                self._obs.view, self._action.view, index, self._offset.view[index],
-                self.stack_frames,
-            )  # fmt: skip
-        else:
-            observation = self._obs.view[index]
+        observation = self._observations(index)
+        next_observation = None
+        if next_observations:
+            flat = self._observations(pos[:, 1:].reshape(-1))  # past the end: masked by `inside`
+            next_observation = flat.reshape(batch_size, num_unroll_steps, *flat.shape[1:])
         if self._symmetries:
-            observation, actions, policy = self._augment(observation, actions, policy, rng)
+            observation, next_observation, actions, policy = self._augment(
+                observation, next_observation, actions, policy, rng
+            )
         return Batch(
             observation=observation,
             actions=actions.astype(np.int64),
@@ -257,27 +275,36 @@ class ReplayBuffer:
             weight=weight,
             index=index.astype(np.int64),
             reward_mask=(reward_inside | terminated).astype(np.float32),
+            next_observation=next_observation,
         )
 
     def _augment(
         self,
         observation: np.ndarray,
+        next_observation: np.ndarray | None,
         actions: np.ndarray,
         policy: np.ndarray,
         rng: np.random.Generator,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Apply one random symmetry per sample to observations [B, C, H, W], actions [B, K] and
-        policies [B, K+1, A]."""
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
+        """Apply one random symmetry per sample to observations [B, C, H, W], next observations
+        [B, K, C, H, W] (or None), actions [B, K] and policies [B, K+1, A]."""
         batch = observation.shape[0]
         flat = observation.reshape(batch, observation.shape[1], -1)
         out_obs, out_actions, out_policy = flat.copy(), actions.copy(), policy.copy()
+        if next_observation is not None:
+            next_flat = next_observation.reshape(*next_observation.shape[:3], -1)
+            out_next = next_flat.copy()
         which = rng.integers(len(self._symmetries), size=batch)
         for g, (cell_source, action_map, action_source) in enumerate(self._symmetries):
             rows = np.flatnonzero(which == g)
             out_obs[rows] = flat[rows][:, :, cell_source]
             out_actions[rows] = action_map[actions[rows]]
             out_policy[rows] = policy[rows][:, :, action_source]
-        return out_obs.reshape(observation.shape), out_actions, out_policy
+            if next_observation is not None:
+                out_next[rows] = next_flat[rows][..., cell_source]
+        if next_observation is not None:
+            next_observation = out_next.reshape(next_observation.shape)
+        return out_obs.reshape(observation.shape), next_observation, out_actions, out_policy
 
     def update_priorities(self, index: np.ndarray, priority: np.ndarray) -> None:
         """Replace the priorities of positions `index` [B] (e.g. with |v_pred - z| after a step)."""
