@@ -289,22 +289,21 @@ class ReplayBuffer:
         """Apply one random symmetry per sample to observations [B, C, H, W], next observations
         [B, K, C, H, W] (or None), actions [B, K] and policies [B, K+1, A]."""
         batch = observation.shape[0]
-        flat = observation.reshape(batch, observation.shape[1], -1)
-        out_obs, out_actions, out_policy = flat.copy(), actions.copy(), policy.copy()
-        if next_observation is not None:
-            next_flat = next_observation.reshape(*next_observation.shape[:3], -1)
-            out_next = next_flat.copy()
+        # Cells are the last two axes; everything between the batch and the cells (planes, and
+        # the K steps of next observations) moves with them.
+        boards = [observation] if next_observation is None else [observation, next_observation]
+        flats = [b.reshape(batch, -1, b.shape[-2] * b.shape[-1]) for b in boards]
+        out_boards = [f.copy() for f in flats]
+        out_actions, out_policy = actions.copy(), policy.copy()
         which = rng.integers(len(self._symmetries), size=batch)
         for g, (cell_source, action_map, action_source) in enumerate(self._symmetries):
             rows = np.flatnonzero(which == g)
-            out_obs[rows] = flat[rows][:, :, cell_source]
+            for flat, out in zip(flats, out_boards, strict=True):
+                out[rows] = flat[rows][:, :, cell_source]
             out_actions[rows] = action_map[actions[rows]]
             out_policy[rows] = policy[rows][:, :, action_source]
-            if next_observation is not None:
-                out_next[rows] = next_flat[rows][..., cell_source]
-        if next_observation is not None:
-            next_observation = out_next.reshape(next_observation.shape)
-        return out_obs.reshape(observation.shape), next_observation, out_actions, out_policy
+        out_obs, *out_next = (o.reshape(b.shape) for o, b in zip(out_boards, boards, strict=True))
+        return out_obs, (out_next[0] if out_next else None), out_actions, out_policy
 
     def update_priorities(self, index: np.ndarray, priority: np.ndarray) -> None:
         """Replace the priorities of positions `index` [B] (e.g. with |v_pred - z| after a step)."""
