@@ -132,3 +132,29 @@ def test_life_loss_terminal_continues_the_game():
     for _ in range(15):
         _, done = game.step(np.ones(2, np.int64))
     assert done.all() and not game.truncated().any()
+
+
+def test_fatal_action_probe_finds_the_move_into_an_enemy():
+    """scripts/probe_fatal_actions.py: stepping copies of the game finds exactly the fatal moves."""
+    import sys
+    from pathlib import Path
+
+    import gymnasium
+    import minatar.gym
+
+    sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
+    from probe_fatal_actions import fatal_actions, pair_wins
+
+    minatar.gym.register_envs()
+    env = gymnasium.make("MinAtar/Asterix-v0", sticky_action_prob=0.0)
+    env.reset(seed=0)
+    game = env.unwrapped.game.env
+    game.entities = [None] * 8
+    game.entities[4] = [4, 5, True, False]  # an enemy just left of the player at (5, 5)
+    game.spawn_timer = game.move_timer = 3  # nothing spawns or moves this frame
+    fatal = fatal_actions(env)
+    assert fatal.tolist() == [False, True, False, False, False, False]  # only 'l' (1) kills
+    assert game.entities[4] == [4, 5, True, False] and not game.terminal  # copies only
+    q = np.array([0.5, 0.2, 0.9, 0.1, 0.5, 0.5])
+    # The fatal action's 0.2 against the safe 0.5, 0.9, 0.1, 0.5, 0.5.
+    assert pair_wins(q, fatal) == [True, True, False, True, True]

@@ -1,0 +1,119 @@
+"""Does the model know which actions end a MinAtar episode? A probe of a checkpoint's one-step Q.
+
+Plays `--episodes` episodes with the checkpoint (greedy on f's policy by default, `--act search`
+for its search, `--act q` for the model's one-step Q). At every state it steps a copy of the game
+(without sticky actions) once per action to find the actions that end the episode at once
+("fatal"). Where a state has both fatal and safe actions, it compares the model's one-step
+Q(s, a) = r + discount * v(g(s, a)) of every fatal action with every safe one. Reported:
+
+- `q_auc`: the fraction of (fatal, safe) pairs where the fatal action's Q is lower (0.5 = the
+  model cannot tell them apart; 1 = it always can);
+- `fatal_choices`: how often the acting policy took a fatal action where a safe one existed.
+
+MinAtar's spawns happen inside a step, so a copy of the game with its random state replays the
+same spawn: "fatal" is exact for the state the agent was in, including hazards it could not see
+(a car or enemy whose move timer is hidden), so even a perfect model stays below 1.
+
+Usage: python scripts/probe_fatal_actions.py CHECKPOINT [--episodes 10] [--act raw|q|search]
+The last line of output is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+
+import numpy as np
+import torch
+
+import muzero
+from muzero.runtime import configure_torch
+
+
+def one_step_q(agent: muzero.Agent, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(f's policy logits [A], one-step Q [A]) at one encoded observation [*obs_shape]."""
+    network, num_actions = agent.network, agent.num_actions
+    with torch.inference_mode():
+        root = network.initial_inference(torch.as_tensor(observation[None]))
+        step = network.recurrent_inference(
+            root.hidden.expand(num_actions, *root.hidden.shape[1:]), torch.arange(num_actions)
+        )
+    q = step.reward + agent.config.game.discount * step.value
+    return root.policy_logits[0].numpy(), q.numpy()
+
+
+def fatal_actions(env) -> np.ndarray:
+    """[A] bool: which actions end the episode at once, by stepping copies of the MinAtar game."""
+    base = env.unwrapped
+    fatal = np.zeros(len(base.action_set), bool)
+    for a, game_action in enumerate(base.action_set):
+        _, fatal[a] = copy.deepcopy(base.game.env).act(game_action)
+    return fatal
+
+
+def pair_wins(scores: np.ndarray, fatal: np.ndarray) -> list[bool]:
+    """For every (fatal, safe) pair: whether the fatal action scores lower."""
+    return list((scores[fatal][:, None] < scores[~fatal][None, :]).ravel())
+
+
+def main() -> None:
+    """Parse arguments, play the episodes and print the probe's figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoint")
+    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--act", choices=("raw", "q", "search"), default="raw")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    configure_torch()
+    agent = muzero.load_agent(args.checkpoint)
+    name = agent.config.game.name
+    if not name.startswith("MinAtar/"):
+        raise SystemExit(f"{args.checkpoint}: a {name} checkpoint; this probe needs MinAtar")
+    import gymnasium
+    import minatar.gym
+
+    minatar.gym.register_envs()
+    env = gymnasium.make(name, sticky_action_prob=agent.config.game.sticky_action_prob)
+    q_pairs: list[bool] = []
+    returns, steps, choice_points, fatal_choices = [], 0, 0, 0
+    for episode in range(args.episodes):
+        observation, _ = env.reset(seed=args.seed + episode)
+        agent.reset()
+        done, episode_return = False, 0.0
+        while not done:
+            fatal = fatal_actions(env)
+            encoded = agent.encoder.encode(np.asarray(observation))
+            logits, q = one_step_q(agent, encoded)
+            if args.act == "search":
+                action = agent.analyse(observation).action
+            else:
+                action = int(np.argmax(logits if args.act == "raw" else q))
+            agent.encoder.record_action(action)
+            if fatal.any() and not fatal.all():
+                choice_points += 1
+                fatal_choices += int(fatal[action])
+                q_pairs += pair_wins(q, fatal)
+            observation, reward, terminated, truncated, _ = env.step(action)
+            episode_return += float(reward)
+            steps += 1
+            done = terminated or truncated
+        returns.append(episode_return)
+        print(f"episode {episode}: return {episode_return:g}, {steps} steps so far", flush=True)
+    result = {
+        "checkpoint": args.checkpoint,
+        "step": agent.step,
+        "act": args.act,
+        "episodes": args.episodes,
+        "mean_return": float(np.mean(returns)),
+        "steps": steps,
+        "choice_points": choice_points,
+        "fatal_choices": fatal_choices,
+        "pairs": len(q_pairs),
+        "q_auc": float(np.mean(q_pairs)) if q_pairs else None,
+    }
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
