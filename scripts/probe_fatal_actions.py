@@ -86,7 +86,9 @@ def main() -> None:
             encoded = agent.encoder.encode(np.asarray(observation))
             logits, q = one_step_q(agent, encoded)
             if args.act == "search":
-                action = agent.analyse(observation).action
+                # From the encoded frame: agent.analyse would encode (push) the frame again.
+                legal = np.ones((1, agent.num_actions), bool)
+                action = agent.analyse_batch(encoded[None], legal)[0].action
             else:
                 action = int(np.argmax(logits if args.act == "raw" else q))
             agent.encoder.record_action(action)
