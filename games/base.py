@@ -277,6 +277,10 @@ class ArrayBoardGame:
             status = f"{'xo'[int(self._to_play[index])]} to play"
         return "\n".join([*lines, status])
 
+    def action_planes(self) -> np.ndarray:
+        """Return [A, 1, rows, cols] float32: each action drawn on the board (FIDELITY 1.7)."""
+        raise NotImplementedError
+
     # Subclass hooks.
 
     def _legal_all(self) -> np.ndarray:

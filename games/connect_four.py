@@ -64,6 +64,16 @@ class ConnectFour(ArrayBoardGame):
             mirror_columns(self.rows, self.cols),
         ]
 
+    def action_planes(self) -> np.ndarray:
+        """Return [7, 1, 6, 7]: 1s down the column the action drops into.
+
+        The column, not the landing cell: the landing row is the dynamics' to work out, and the
+        action must mean the same in every position.
+        """
+        planes = np.zeros((COLS, 1, ROWS, COLS), dtype=np.float32)
+        planes[np.arange(COLS), 0, :, np.arange(COLS)] = 1.0
+        return planes
+
     def _legal_all(self) -> np.ndarray:
         return self._heights < ROWS
 

@@ -60,6 +60,10 @@ class TicTacToe(ArrayBoardGame):
         """The 8 dihedral symmetries; action a is cell obs[:, a // 3, a % 3]: both maps agree."""
         return [(m, m) for m in dihedral_cell_maps(3)]
 
+    def action_planes(self) -> np.ndarray:
+        """Return [9, 1, 3, 3]: a 1 on the square the action marks, as the paper's Go."""
+        return np.eye(NUM_SQUARES, dtype=np.float32).reshape(NUM_SQUARES, 1, 3, 3)
+
     def _target_cells(self, idx: np.ndarray, act: np.ndarray) -> np.ndarray:
         return np.where(self._board[idx, act] == 0, act, -1)
 

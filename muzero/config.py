@@ -66,6 +66,11 @@ class NetworkConfig:
     channels: int = field(default=32, metadata=_range(1))  # residual tower planes
     num_blocks: int = field(default=2, metadata=_range(0))  # residual blocks per tower
     head_channels: int = field(default=4, metadata=_range(1))  # planes in the prediction heads
+    # How g sees the action on a residual tower (FIDELITY 1.7): "board", the game's own planes
+    # (a 1 where the stone goes, as the paper's Go; connect four: its column); "onehot", one
+    # plane per action tiled over the board (the paper's Atari); "auto", "board" where the game
+    # has such planes. MLP backbones always concatenate the one-hot vector.
+    action_encoding: Literal["auto", "board", "onehot"] = "auto"
     # atari backbone: planes of the first stride-2 stage (paper 128; later stages use
     # `channels`, paper 256) and residual blocks at 1/2, 1/4 and 1/8 resolution (paper 2, 3, 3).
     downsample_channels: int = field(default=128, metadata=_range(1))

@@ -57,7 +57,11 @@ def build_network(config: RunConfig) -> tuple[MuZeroNetwork, games.VectorGame]:
         config.game.stack_frames,
         probe.num_actions,
     )
-    network = MuZeroNetwork(probe.observation_shape, probe.num_actions, config.network, scale)
+    # Board games draw their actions at board resolution for a residual g (FIDELITY 1.7).
+    planes = probe.action_planes() if hasattr(probe, "action_planes") else None
+    network = MuZeroNetwork(
+        probe.observation_shape, probe.num_actions, config.network, scale, action_planes=planes
+    )
     return network, probe
 
 

@@ -288,3 +288,17 @@ def test_pettingzoo_last_reward_fact() -> None:
         env.step(a)
     _, reward, terminated, _, _ = env.last()
     assert terminated and reward == -1 and env.rewards["player_1"] == 1
+
+
+def test_action_planes_draw_where_each_action_plays() -> None:
+    # Tic-tac-toe: the plane of action a is the stone it places (seen as the opponent's stone
+    # once the turn has passed). Connect four: the whole column the stone drops into.
+    ttt = games.make("tictactoe", num_envs=9)
+    planes = ttt.action_planes()
+    assert planes.shape == (9, 1, 3, 3) and planes.dtype == np.float32
+    ttt.step(np.arange(9))
+    assert np.array_equal(ttt.observation()[:, 1], planes[:, 0])
+    c4 = games.make("connect_four", num_envs=1).action_planes()
+    assert c4.shape == (7, 1, 6, 7)
+    assert np.array_equal(c4[3, 0].sum(0), [0, 0, 0, 6, 0, 0, 0])
+    assert c4.sum() == 42

@@ -109,3 +109,54 @@ def test_project_without_projector_says_which_key():
     assert network.projector is None
     with pytest.raises(ValueError, match="network.projection_size"):
         network.project(torch.rand(2, 64), online=False)
+
+
+def _board_planes(num_actions: int, rows: int, cols: int) -> torch.Tensor:
+    """[A, 1, rows, cols]: action a lights cell a (row-major), as tic-tac-toe's."""
+    return torch.eye(rows * cols)[:num_actions].view(num_actions, 1, rows, cols)
+
+
+def test_board_action_planes_enter_g_as_drawn():
+    planes = _board_planes(9, 3, 3)
+    config = NetworkConfig(channels=8, num_blocks=1)
+    net = MuZeroNetwork((2, 3, 3), 9, config, action_planes=planes).eval()
+    first_conv = net.dyn_net[0]
+    assert first_conv.in_channels == 8 + 1  # one plane, not 9 tiled one-hot planes
+    hidden = net.initial_inference(torch.randn(1, 2, 3, 3)).hidden.repeat(2, 1, 1, 1)
+    seen = []
+    first_conv.register_forward_hook(lambda m, inputs, out: seen.append(inputs[0]))
+    net.recurrent_inference(hidden, torch.tensor([4, 7]))
+    assert torch.equal(seen[0][:, 8], planes[[4, 7], 0])
+    assert torch.equal(seen[0][:, :8], hidden)
+
+
+def test_onehot_encoding_ignores_the_game_planes():
+    config = NetworkConfig(channels=8, num_blocks=1, action_encoding="onehot")
+    net = MuZeroNetwork((2, 3, 3), 9, config, action_planes=_board_planes(9, 3, 3))
+    assert net.action_planes is None and net.dyn_net[0].in_channels == 8 + 9
+    mlp = MuZeroNetwork((2, 3, 3), 9, NetworkConfig(), action_planes=_board_planes(9, 3, 3))
+    assert mlp.backbone == "resnet" and mlp.action_planes is not None  # "auto" takes them
+
+
+@pytest.mark.parametrize(
+    ("config", "shape", "planes", "message"),
+    [
+        (NetworkConfig(backbone="mlp", action_encoding="board"), (2, 3, 3), True, "backbone"),
+        (NetworkConfig(action_encoding="board"), (2, 3, 3), False, "draws no action planes"),
+        (NetworkConfig(), (2, 3, 4), True, "do not fit"),
+    ],
+)
+def test_bad_action_planes_say_what_is_wrong(config, shape, planes, message):
+    drawn = _board_planes(9, 3, 3) if planes else None
+    with pytest.raises(ValueError, match=message):
+        MuZeroNetwork(shape, 9, config, action_planes=drawn)
+
+
+def test_build_network_takes_the_board_games_planes():
+    from muzero.config import GameConfig, RunConfig
+    from muzero.environment import build_network
+
+    resnet = NetworkConfig(backbone="resnet", channels=8, num_blocks=1)
+    network, _ = build_network(RunConfig(game=GameConfig(name="connect_four"), network=resnet))
+    assert network.action_planes.shape == (7, 1, 6, 7)
+    assert network.dyn_net[0].in_channels == 8 + 1

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -135,6 +136,8 @@ class MuZeroNetwork(nn.Module):
 
     `input_scale` [C] multiplies the observation's channels first (1/255 for uint8 frames, 1/A
     for action planes: see `muzero.stacking`); None leaves observations as they are.
+    `action_planes` [A, P, H, W] is how a board game draws each action at board resolution
+    (`network.action_encoding`); without it g sees one tiled one-hot plane per action.
     """
 
     def __init__(
@@ -143,6 +146,7 @@ class MuZeroNetwork(nn.Module):
         num_actions: int,
         config: NetworkConfig,
         input_scale=None,
+        action_planes=None,
     ):
         super().__init__()
         self.observation_shape = tuple(observation_shape)
@@ -166,6 +170,10 @@ class MuZeroNetwork(nn.Module):
                 f"got {observation_shape}"
             )
         self.backbone = backbone
+        planes = self._action_planes(action_planes)
+        # Not persistent either: the game draws them, so a checkpoint needs only the config.
+        self.register_buffer("action_planes", planes, persistent=False)
+        self.num_action_planes = num_actions if planes is None else planes.shape[1]
         if backbone == "mlp":
             self._build_mlp(config)
         elif backbone == "conv":
@@ -182,6 +190,32 @@ class MuZeroNetwork(nn.Module):
             self._build_projection(config)
 
     # -- construction --
+
+    def _action_planes(self, action_planes) -> torch.Tensor | None:
+        """The game's action planes [A, P, H, W] as g will use them, or None for one-hot."""
+        encoding = self.config.action_encoding
+        if encoding == "onehot" or self.backbone != "resnet":
+            if encoding == "board":
+                raise ValueError(
+                    f"network.action_encoding = 'board' needs network.backbone = 'resnet' "
+                    f"(got {self.backbone!r}): other backbones take the action as a vector"
+                )
+            return None
+        if action_planes is None:
+            if encoding == "board":
+                raise ValueError(
+                    "network.action_encoding = 'board': this game draws no action planes; "
+                    "use 'onehot' (or 'auto')"
+                )
+            return None
+        planes = torch.as_tensor(np.asarray(action_planes), dtype=torch.float32)
+        want = (self.num_actions, *self.observation_shape[1:])
+        if planes.dim() != 4 or (planes.shape[0], *planes.shape[2:]) != want:
+            raise ValueError(
+                f"action planes of shape {tuple(planes.shape)} do not fit {self.num_actions} "
+                f"actions on a {self.observation_shape[1:]} board: want [A, P, H, W]"
+            )
+        return planes
 
     def _build_mlp(self, c: NetworkConfig) -> None:
         n_obs = math.prod(self.observation_shape)
@@ -224,8 +258,9 @@ class MuZeroNetwork(nn.Module):
         area = height * width
         self.latent_shape = (c.channels, height, width)
         self.repr_net = _tower(in_channels, c.channels, c.num_blocks)
-        # The action enters g as one-hot planes tiled over the board (App. E).
-        self.dyn_net = _tower(c.channels + self.num_actions, c.channels, c.num_blocks)
+        # The action enters g as planes at board resolution (App. E): the game's drawing of it,
+        # or one-hot planes tiled over the board.
+        self.dyn_net = _tower(c.channels + self.num_action_planes, c.channels, c.num_blocks)
         self.reward_net = _ConvHead(
             c.channels, c.head_channels, area, c.hidden_size, self.reward_head.size
         )
@@ -271,12 +306,15 @@ class MuZeroNetwork(nn.Module):
         self, hidden: torch.Tensor, action: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """g: (hidden [B, *latent], action [B]) -> (next hidden [B, *latent], reward [B, R])."""
-        one_hot = nn.functional.one_hot(action.long(), self.num_actions).to(hidden.dtype)
-        if hidden.dim() == 2:
-            x = torch.cat([hidden, one_hot], dim=1)
+        if self.action_planes is not None:
+            x = torch.cat([hidden, self.action_planes[action.long()].to(hidden.dtype)], dim=1)
         else:
-            planes = one_hot[:, :, None, None].expand(-1, -1, *hidden.shape[2:])
-            x = torch.cat([hidden, planes], dim=1)
+            one_hot = nn.functional.one_hot(action.long(), self.num_actions).to(hidden.dtype)
+            if hidden.dim() == 2:
+                x = torch.cat([hidden, one_hot], dim=1)
+            else:
+                planes = one_hot[:, :, None, None].expand(-1, -1, *hidden.shape[2:])
+                x = torch.cat([hidden, planes], dim=1)
         next_hidden = scale_hidden_state(self.dyn_net(x))
         return next_hidden, self.reward_net(next_hidden)
 
