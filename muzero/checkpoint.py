@@ -84,6 +84,12 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
         if found is None:
             raise CheckpointError(f"{path}: a directory with no 'latest' checkpoint pointer")
         path = found
+    elif path.name == LATEST and path.is_file():
+        # The pointer file itself, as a user tab-completes it: load what it names.
+        found = latest_checkpoint(path.parent)
+        if found is None:
+            raise CheckpointError(f"{path}: names a checkpoint that is not in {path.parent}")
+        path = found
     if not path.exists():
         raise CheckpointError(f"{path}: no such checkpoint file")
     try:

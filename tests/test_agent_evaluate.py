@@ -97,6 +97,12 @@ def test_checkpoint_errors_say_what_is_wrong(tmp_path):
     torch.save(payload, tmp_path / "newer.pt")
     with pytest.raises(CheckpointError, match="format 99 is newer"):
         load_agent(tmp_path / "newer.pt")
+    # The `latest` pointer file loads what it names; a dangling pointer says so.
+    write_checkpoint(tmp_path / "run", 5)
+    assert load_agent(tmp_path / "run" / "latest").step == 5
+    (tmp_path / "run" / "latest").write_text("checkpoint-00000099.pt")
+    with pytest.raises(CheckpointError, match="latest: names a checkpoint that is not in"):
+        load_agent(tmp_path / "run" / "latest")
     (tmp_path / "bad.pt").write_bytes(b"not a checkpoint at all")
     with pytest.raises(CheckpointError, match="bad.pt: not a readable checkpoint"):
         load_agent(tmp_path / "bad.pt")
