@@ -11,6 +11,8 @@ Conventions that every `VectorGame` follows:
 - An illegal action for a live game raises `ValueError` before any game changes (pettingzoo would
   end the game with -1 for the mover instead).
 - After the final move, `to_play` and `observation()` pass to the next player, as in pettingzoo.
+- Optionally, `action_planes()` returns [A, P, H, W] float32: each action drawn at the board's
+  resolution, for a residual dynamics (FIDELITY 1.7). A game without it gets tiled one-hot planes.
 """
 
 from __future__ import annotations
@@ -276,10 +278,6 @@ class ArrayBoardGame:
         else:
             status = f"{'xo'[int(self._to_play[index])]} to play"
         return "\n".join([*lines, status])
-
-    def action_planes(self) -> np.ndarray:
-        """Return [A, 1, rows, cols] float32: each action drawn on the board (FIDELITY 1.7)."""
-        raise NotImplementedError
 
     # Subclass hooks.
 

@@ -134,8 +134,8 @@ def test_onehot_encoding_ignores_the_game_planes():
     config = NetworkConfig(channels=8, num_blocks=1, action_encoding="onehot")
     net = MuZeroNetwork((2, 3, 3), 9, config, action_planes=_board_planes(9, 3, 3))
     assert net.action_planes is None and net.dyn_net[0].in_channels == 8 + 9
-    mlp = MuZeroNetwork((2, 3, 3), 9, NetworkConfig(), action_planes=_board_planes(9, 3, 3))
-    assert mlp.backbone == "resnet" and mlp.action_planes is not None  # "auto" takes them
+    auto = MuZeroNetwork((2, 3, 3), 9, NetworkConfig(), action_planes=_board_planes(9, 3, 3))
+    assert auto.backbone == "resnet" and auto.action_planes is not None  # "auto" takes them
 
 
 @pytest.mark.parametrize(
