@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 import torch
-from benchlib import train_for
+from benchlib import print_result, train_for
 
 from muzero.config import load_config
 from muzero.environment import build_network, make_game
@@ -134,7 +134,7 @@ def main() -> None:
     result["max_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
     if args.e2e_seconds > 0:
         result.update(end_to_end(args.e2e_seconds))
-    print(json.dumps(result))
+    print_result(result)
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from benchlib import checkpoints_with_times, train_for
+from benchlib import checkpoints_with_times, print_result, train_for
 
 from muzero.checkpoint import load_checkpoint
 from muzero.config import load_config
@@ -111,7 +111,7 @@ def main() -> None:
         "checkpoints_scored": len(rows),
         "run_dir": str(run_dir),
     }
-    print(json.dumps(result))
+    print_result(result)
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ import json
 import sys
 from pathlib import Path
 
-from benchlib import checkpoints_with_times, train_for
+from benchlib import checkpoints_with_times, print_result, train_for
 
 from muzero.agent import load_agent
 from muzero.evaluate import OpponentPlayer, SearchPlayer, evaluate_seats
@@ -80,21 +80,19 @@ def main() -> None:
         if reached is None and result.score >= args.target:
             reached = last
     best = reached or last or {}
-    print(
-        json.dumps(
-            {
-                "config": args.config,
-                "opponent": args.opponent,
-                "train_minutes": round(train_seconds / 60, 2),
-                "minutes": best.get("minutes"),
-                "win_rate_vs_mcts1000": best.get("win_rate"),
-                "reached_target": reached is not None,
-                "step": best.get("step"),
-                "games_per_seat": args.games,
-                "simulations": best.get("simulations"),
-                "run_dir": str(run_dir),
-            }
-        )
+    print_result(
+        {
+            "config": args.config,
+            "opponent": args.opponent,
+            "train_minutes": round(train_seconds / 60, 2),
+            "minutes": best.get("minutes"),
+            "win_rate_vs_mcts1000": best.get("win_rate"),
+            "reached_target": reached is not None,
+            "step": best.get("step"),
+            "games_per_seat": args.games,
+            "simulations": best.get("simulations"),
+            "run_dir": str(run_dir),
+        }
     )
 
 

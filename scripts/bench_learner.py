@@ -7,11 +7,11 @@ The last line of output is one JSON object (`samples_per_s`, `steps_per_s`, ...)
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 
 import numpy as np
+from benchlib import print_result
 
 import games
 from muzero.config import load_config
@@ -84,16 +84,14 @@ def main() -> None:
         f"{sum(p.numel() for p in network.parameters())} parameters: "
         f"{steps_per_s:.1f} steps/s (runs: {', '.join(f'{r:.1f}' for r in rates)})"
     )
-    print(
-        json.dumps(
-            {
-                "config": config.name,
-                "batch_size": t.batch_size,
-                "num_unroll_steps": t.num_unroll_steps,
-                "steps_per_s": steps_per_s,
-                "samples_per_s": steps_per_s * t.batch_size,
-            }
-        )
+    print_result(
+        {
+            "config": config.name,
+            "batch_size": t.batch_size,
+            "num_unroll_steps": t.num_unroll_steps,
+            "steps_per_s": steps_per_s,
+            "samples_per_s": steps_per_s * t.batch_size,
+        }
     )
 
 

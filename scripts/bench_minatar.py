@@ -23,7 +23,7 @@ import json
 from pathlib import Path
 
 import numpy as np
-from benchlib import train_for
+from benchlib import print_result, train_for
 
 from muzero.checkpoint import latest_checkpoint, load_checkpoint
 from muzero.config import load_config
@@ -138,7 +138,7 @@ def main() -> None:
         "png": str(png),
         "run_dir": str(run_dir),
     }
-    print(json.dumps(result))
+    print_result(result)
 
 
 if __name__ == "__main__":

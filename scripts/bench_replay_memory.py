@@ -17,6 +17,7 @@ import json
 import os
 
 import numpy as np
+from benchlib import print_result
 
 from muzero.config import ReplayConfig
 from muzero.replay.buffer import ReplayBuffer
@@ -72,21 +73,19 @@ def main() -> None:
         return round(max(r for f, r in points if f <= fill), 1)
 
     after_full = [r for f, r in points if f >= 1.0]
-    print(
-        json.dumps(
-            {
-                "capacity_frames": args.capacity,
-                "frame_bytes": int(np.prod(frame)),
-                "frames_held": len(buffer),
-                "buffer_array_mb": round(buffer.resident_bytes() / 2**20, 1),
-                "rss_growth_mb_at_1x": at(1.0),
-                "rss_growth_mb_at_2x": at(2.0),
-                "rss_growth_mb_final": round(points[-1][1], 1),
-                "rss_growth_mb_max_after_full": round(max(after_full), 1),
-                "rss_growth_mb_min_after_full": round(min(after_full), 1),
-                "fill": args.fill,
-            }
-        )
+    print_result(
+        {
+            "capacity_frames": args.capacity,
+            "frame_bytes": int(np.prod(frame)),
+            "frames_held": len(buffer),
+            "buffer_array_mb": round(buffer.resident_bytes() / 2**20, 1),
+            "rss_growth_mb_at_1x": at(1.0),
+            "rss_growth_mb_at_2x": at(2.0),
+            "rss_growth_mb_final": round(points[-1][1], 1),
+            "rss_growth_mb_max_after_full": round(max(after_full), 1),
+            "rss_growth_mb_min_after_full": round(min(after_full), 1),
+            "fill": args.fill,
+        }
     )
 
 

@@ -24,7 +24,6 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
 
 import argparse  # noqa: E402
 import importlib.util  # noqa: E402
-import json  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -34,6 +33,8 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchlib import print_result  # noqa: E402
 
 from muzero.config import SearchConfig  # noqa: E402
 from muzero.search import RecurrentInference, RootInference, search  # noqa: E402
@@ -238,7 +239,7 @@ def main(argv: list[str] | None = None) -> None:
         ratio = results.get(f"ratio_{algorithm}_b256_a9_vs_mctx")
         if ratio is not None:
             results[f"ratio_{algorithm}_vs_mctx"] = ratio
-    print(json.dumps(results))
+    print_result(results)
 
 
 if __name__ == "__main__":

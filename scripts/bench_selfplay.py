@@ -8,12 +8,12 @@ The last line of output is one JSON object (`games_per_s`, `moves_per_s`, ...).
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import time
 
 import numpy as np
 import torch
+from benchlib import print_result
 
 import games
 from muzero.config import load_config
@@ -60,7 +60,7 @@ def main() -> None:
         f"{result['moves_per_s']:.0f} moves/s (runs: "
         f"{', '.join(f'{r:.0f}' for r in game_rates)} games/s)"
     )
-    print(json.dumps(result))
+    print_result(result)
 
 
 if __name__ == "__main__":

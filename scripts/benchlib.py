@@ -1,11 +1,15 @@
-"""Shared pieces of the training benchmarks: train with the real CLI for a wall-time budget.
+"""Shared pieces of the benchmarks: train with the real CLI for a wall-time budget, and say on
+which machine a figure was measured.
 
 Imported by the bench_*.py scripts beside it (a script's own folder is on sys.path).
 """
 
 from __future__ import annotations
 
+import importlib.metadata
+import json
 import os
+import platform
 import subprocess
 import sys
 import tempfile
@@ -45,3 +49,44 @@ def checkpoints_with_times(run_dir: Path, start: float) -> list[tuple[float, Pat
         (run_dir / "checkpoints").glob("checkpoint-*.pt"), key=lambda p: int(p.stem.split("-")[-1])
     )
     return [(os.path.getmtime(p) - start, p) for p in paths]
+
+
+# The widest vector extension a CPU offers, best first: conv and matmul speed follow it.
+_SIMD_FLAGS = ("avx512f", "avx2", "avx", "asimd", "neon")
+
+
+def machine_info(cpuinfo: str | None = None) -> dict[str, object]:
+    """The machine a figure depends on: CPU model, cores, widest SIMD extension, torch, Python.
+
+    `cpuinfo` is the text of /proc/cpuinfo (read when None; absent off Linux). Two machines of one
+    kind can differ by nearly 2x: the connect four learner ran at about 12 steps/s on one 2-core
+    machine and at 6.6 on another (AVX2, no AVX-512).
+    """
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text()
+        except OSError:
+            cpuinfo = ""
+    fields: dict[str, str] = {}
+    for line in cpuinfo.splitlines():
+        key, sep, value = line.partition(":")
+        if sep:
+            fields.setdefault(key.strip().lower(), value.strip())
+    flags = set((fields.get("flags") or fields.get("features") or "").split())
+    try:
+        torch_version = importlib.metadata.version("torch")
+    except importlib.metadata.PackageNotFoundError:
+        torch_version = None
+    return {
+        "cpu": fields.get("model name") or platform.processor() or platform.machine(),
+        "cores": os.cpu_count(),
+        "simd": next((f for f in _SIMD_FLAGS if f in flags), None),
+        "arch": platform.machine(),
+        "torch": torch_version,
+        "python": platform.python_version(),
+    }
+
+
+def print_result(result: dict) -> None:
+    """Print a benchmark's result as its last line of output: one JSON object, with `machine`."""
+    print(json.dumps({**result, "machine": machine_info()}))

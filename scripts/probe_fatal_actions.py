@@ -22,10 +22,10 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
 
 import numpy as np
 import torch
+from benchlib import print_result
 
 import muzero
 from muzero.runtime import configure_torch
@@ -114,7 +114,7 @@ def main() -> None:
         "pairs": len(q_pairs),
         "q_auc": float(np.mean(q_pairs)) if q_pairs else None,
     }
-    print(json.dumps(result))
+    print_result(result)
 
 
 if __name__ == "__main__":
