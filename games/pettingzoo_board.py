@@ -2,7 +2,7 @@
 
 It works for any pettingzoo two-player board env whose observation is a dict with an
 `observation` [H, W, C] array (already from the side to move) and an `action_mask` [A]. The
-known names are in `SPECS`; any pettingzoo registry id (e.g. `"classic/go-v5"`, built with
+known names are in `SPECS`; any pettingzoo registry id (e.g. `"classic/go-v6"`, built with
 `pettingzoo.make("aec", id)`) or importable module with an `env()` function works too.
 
 Facts this adapter relies on (pettingzoo 1.27, checked in its source):
@@ -68,16 +68,20 @@ class EnvSpec:
     render: Callable[[Any], list[str]] | None = None
 
 
+# Tic-tac-toe and connect four keep their versions: our numpy kernels are tested move for move
+# against exactly these, so a new version should fail those tests, not pass unseen. Go and chess
+# run only through this adapter and take the newest installed version (an unversioned id):
+# pettingzoo 1.28 replaced go-v5 with go-v6 (drawn games' rewards fixed) and dropped v5.
 SPECS: dict[str, EnvSpec] = {
     "tictactoe": EnvSpec("classic/tictactoe-v3", {}, lambda kw: 9, _render_tictactoe),
     "connect_four": EnvSpec("classic/connect_four-v3", {}, lambda kw: 42, _render_connect_four),
     "go": EnvSpec(
-        "classic/go-v5",
+        "classic/go",
         {"board_size": 9, "komi": 7.5},
         lambda kw: 2 * kw["board_size"] ** 2,
         _render_go,
     ),
-    "chess": EnvSpec("classic/chess-v6", {}, lambda kw: 512, _render_chess),
+    "chess": EnvSpec("classic/chess", {}, lambda kw: 512, _render_chess),
 }
 
 
