@@ -5,7 +5,7 @@ It works for any pettingzoo two-player board env whose observation is a dict wit
 known names are in `SPECS`; any pettingzoo registry id (e.g. `"classic/go-v6"`, built with
 `pettingzoo.make("aec", id)`) or importable module with an `env()` function works too.
 
-Facts this adapter relies on (pettingzoo 1.27, checked in its source):
+Facts this adapter relies on (checked in the source of pettingzoo 1.27 and again in 1.28):
 
 - `last()` returns cumulative rewards, so the loser sees -1 before the winner sees +1; we read
   the mover's reward as `env.rewards[mover]` right after its step.
