@@ -40,7 +40,7 @@ def _replace(root: nn.Module, name: str, module: nn.Module) -> None:
 class FoldedNetwork:
     """An eval-mode copy of a network with its batch norms folded into its convs, which follows
     the source's weights: `refresh()` recomputes them in place (0.8 ms for connect four's net,
-    against 20 ms for a fresh copy and about 230 ms for one lockstep move of 128 games)."""
+    against 20 ms for a fresh copy and about 210 ms for one lockstep move of 128 games)."""
 
     def __init__(self, source: MuZeroNetwork):
         self.source = source
