@@ -46,7 +46,8 @@ class NetworkSearch:
     def _recurrent(
         self, parent: np.ndarray, action: np.ndarray, new_node: int
     ) -> RecurrentInference:
-        assert self._hidden is not None and self._folded is not None
+        # `root_inference` refreshed the folded copy for this search (once per move, not twice).
+        assert self._hidden is not None and self._folded is not None, "call root_inference first"
         rows = torch.arange(len(parent), device=self.device)
         parent_hidden = self._hidden[rows, torch.as_tensor(parent, device=self.device)]
         out = self._folded.network.recurrent_inference(
@@ -105,7 +106,6 @@ class NetworkSearch:
         if self._hidden is None or self._hidden.shape != shape:
             self._hidden = torch.empty(shape, dtype=hidden.dtype, device=self.device)
         self._hidden[:, 0] = hidden
-        self.model()  # a caller may bring a root of its own, not from `root_inference`
         return search(
             root,
             self._recurrent,

@@ -89,7 +89,7 @@ def test_refresh_follows_an_optimizer_step_and_a_loaded_checkpoint():
     before = _outputs(folded.refresh(), obs, actions)[1]
     # A fused optimizer writes parameters without bumping their version counters, so the copy
     # cannot tell by itself that they changed: refresh() recomputes every time.
-    optimizer = torch.optim.Adam(net.parameters(), lr=0.1)
+    optimizer = torch.optim.Adam(net.parameters(), lr=0.1, fused=True)  # as make_optimizer
     net.train()
     net.initial_inference(obs).policy_logits.sum().backward()
     optimizer.step()
