@@ -78,6 +78,8 @@ class NetworkConfig:
     value_head: Literal["scalar", "categorical"] = "scalar"
     reward_head: Literal["scalar", "categorical"] = "scalar"
     support_size: int = field(default=300, metadata=_range(1))  # bins -support..support
+    # Spacing of the bins in h-space (the paper: 1); bins cover |h(x)| <= support_size * step.
+    support_step: float = field(default=1.0, metadata=_range(0.0, lo_open=True))
     transform_epsilon: float = field(default=0.001, metadata=_range(0.0))
     # EfficientZero's SimSiam projector (FIDELITY E1; EZ: 1024 and 512); 0 builds none. Needed
     # by training.consistency_loss_weight > 0.

@@ -5,6 +5,7 @@ import torch
 
 from muzero.config import NetworkConfig
 from muzero.networks import MuZeroNetwork, ScalarHead, scale_hidden_state
+from muzero.networks.support import inverse_scalar_transform
 
 
 @pytest.mark.parametrize(
@@ -90,6 +91,19 @@ def test_heads_losses():
     logits[0, 5] = 0.0  # all mass on bin 0
     assert float(cat.to_scalar(logits)) == pytest.approx(0.0, abs=1e-6)
     assert float(cat.loss(logits, torch.tensor([0.0]))) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_support_step_reaches_both_heads():
+    config = NetworkConfig(
+        value_head="categorical", reward_head="categorical", support_size=20, support_step=0.1
+    )
+    network = MuZeroNetwork((4,), 2, config)
+    logits = torch.full((1, 41), -30.0)
+    logits[0, 20 + 4] = 0.0  # (almost) all mass on the bin at h = 0.4
+    expected = float(inverse_scalar_transform(torch.tensor(0.4)))  # 0.96
+    for head in (network.value_head, network.reward_head):
+        assert float(head.to_scalar(logits)) == pytest.approx(expected, abs=1e-5)
+        assert float(head.loss(logits, torch.tensor([expected]))) == pytest.approx(0.0, abs=1e-3)
 
 
 @pytest.mark.parametrize(

@@ -156,10 +156,10 @@ class MuZeroNetwork(nn.Module):
         # Not persistent: it follows from the config, and older checkpoints lack it.
         self.register_buffer("input_scale", scale, persistent=False)
         self.value_head = ScalarHead(
-            config.value_head, config.support_size, config.transform_epsilon
+            config.value_head, config.support_size, config.transform_epsilon, config.support_step
         )
         self.reward_head = ScalarHead(
-            config.reward_head, config.support_size, config.transform_epsilon
+            config.reward_head, config.support_size, config.transform_epsilon, config.support_step
         )
         backbone = config.backbone
         if backbone == "auto":

@@ -3,6 +3,8 @@
 MuZero App. F (FIDELITY 2.1-2.4): targets are squashed by h(x) = sign(x)(sqrt(|x|+1) - 1) + eps*x
 (Pohlen et al. 2018), projected onto an integer support -S..S by two-hot weights, and predicted
 with a softmax over 2S+1 bins; the scalar prediction is h^-1 of the softmax expectation.
+`step` spaces the bins at step * (-S..S) instead (the paper: 1); a game whose values all lie
+below h^-1(1) = 3 (MinAtar) otherwise has every target between the two bins 0 and 1.
 """
 
 from __future__ import annotations
@@ -23,12 +25,13 @@ def inverse_scalar_transform(y: torch.Tensor, epsilon: float = 0.001) -> torch.T
     return torch.sign(y) * (((root - 1.0) / (2.0 * epsilon)) ** 2 - 1.0)
 
 
-def two_hot(y: torch.Tensor, support_size: int) -> torch.Tensor:
-    """Project transformed scalars y [...] onto bins -S..S: [..., 2S+1] weights that sum to 1.
+def two_hot(y: torch.Tensor, support_size: int, step: float = 1.0) -> torch.Tensor:
+    """Project transformed scalars y [...] onto bins step * (-S..S): [..., 2S+1] weights that
+    sum to 1.
 
-    y is clipped to [-S, S]; weight 1 - frac goes to floor(y) and frac to floor(y) + 1.
+    y / step is clipped to [-S, S]; weight 1 - frac goes to its floor and frac to the bin above.
     """
-    y = y.clamp(-support_size, support_size)
+    y = (y / step).clamp(-support_size, support_size)
     low = torch.floor(y)
     frac = y - low
     low_index = (low + support_size).long()
@@ -39,15 +42,18 @@ def two_hot(y: torch.Tensor, support_size: int) -> torch.Tensor:
     return out
 
 
-def scalar_to_support(x: torch.Tensor, support_size: int, epsilon: float = 0.001) -> torch.Tensor:
+def scalar_to_support(
+    x: torch.Tensor, support_size: int, epsilon: float = 0.001, step: float = 1.0
+) -> torch.Tensor:
     """Raw scalar targets x [...] -> two-hot categorical targets [..., 2S+1] after h(x)."""
-    return two_hot(scalar_transform(x, epsilon), support_size)
+    return two_hot(scalar_transform(x, epsilon), support_size, step)
 
 
 def support_to_scalar(
-    logits: torch.Tensor, support_size: int, epsilon: float = 0.001
+    logits: torch.Tensor, support_size: int, epsilon: float = 0.001, step: float = 1.0
 ) -> torch.Tensor:
     """Categorical logits [..., 2S+1] -> raw scalars [...]: h^-1 of the softmax expectation."""
     bins = torch.arange(-support_size, support_size + 1, dtype=logits.dtype, device=logits.device)
+    bins = bins * step
     expectation = (torch.softmax(logits, dim=-1) * bins).sum(-1)
     return inverse_scalar_transform(expectation, epsilon)
