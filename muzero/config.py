@@ -160,6 +160,11 @@ class ReplayConfig:
     prioritized: bool = False
     priority_alpha: float = field(default=1.0, metadata=_range(0.0))
     priority_beta: float = field(default=1.0, metadata=_range(0.0))
+    # What an n-step value target bootstraps from at t + n: "search", the stored search value
+    # at the root (the MuZero pseudocode), or "network", f's value there before the search, from
+    # the network that played the move (Gumbel MuZero bootstraps from a value network: FIDELITY
+    # G9). Records without network values (older files) fall back to the search value.
+    value_bootstrap: Literal["search", "network"] = "search"
     # Apply a random symmetry of the board (as the game declares them) to each sample: AlphaGo
     # Zero's augmentation, not in the MuZero paper. Games without symmetries ignore it.
     augment_symmetries: bool = False

@@ -105,6 +105,7 @@ class SelfPlayActor:
         self._to_play = np.zeros((batch, width), np.int8)
         self._legal = np.zeros((batch, width, actions), bool)
         self._value = np.zeros((batch, width), np.float32)
+        self._network_value = np.zeros((batch, width), np.float32)
         self._policy = np.zeros((batch, width, actions), np.float32)
         self._explored = np.zeros((batch, width), np.bool_)
         self._move = np.zeros(batch, np.int64)  # steps held in the window
@@ -139,6 +140,7 @@ class SelfPlayActor:
         self._to_play[rows, t] = to_play
         self._legal[rows, t] = legal
         self._value[rows, t] = result.root_value
+        self._network_value[rows, t] = result.network_value
         self._policy[rows, t] = result.policy_target
         self._explored[rows, t] = action != result.action
         self._return += reward
@@ -177,7 +179,7 @@ class SelfPlayActor:
         keep = min(self.context + self.lookahead, self.width)
         for array in (
             self._obs, self._action, self._reward, self._to_play, self._legal, self._value,
-            self._policy, self._explored,
+            self._network_value, self._policy, self._explored,
         ):  # fmt: skip
             array[b, :keep] = array[b, self.width - keep : self.width].copy()
         self._move[b] = keep
@@ -204,6 +206,7 @@ class SelfPlayActor:
             lookahead=lookahead,
             episode_start=int(self._episode_step[b]) - n,
             explored=self._explored[b, :n].copy() if self._explored[b, :n].any() else None,
+            network_values=self._network_value[b, :n].copy(),
         )
 
     def play_games(self, num_games: int) -> list[GameRecord]:

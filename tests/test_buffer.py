@@ -145,3 +145,32 @@ def test_symmetry_augmentation_is_consistent_with_the_rules():
         )
         seen.add(obs.tobytes())
     assert len(seen) > 5  # several symmetries of the same positions were drawn
+
+
+def test_network_bootstrap_uses_the_network_values():
+    """replay.value_bootstrap = "network" bootstraps from f's values, "search" from the search's."""
+    game = make_game(5)
+    game.root_values = np.full(5, 10.0, np.float32)
+    game.network_values = np.full(5, 100.0, np.float32)
+    targets = {}
+    for mode in ("search", "network"):
+        config = ReplayConfig(capacity=100, td_steps=2, value_bootstrap=mode)
+        buffer = ReplayBuffer(config, (1,), np.float32, 3, discount=1.0, two_player=False)
+        buffer.add(game)
+        batch = buffer.sample(64, 0, np.random.default_rng(0))
+        t = batch.observation[:, 0].astype(int)
+        targets[mode] = dict(zip(t.tolist(), batch.target_value[:, 0].tolist(), strict=True))
+    # rewards[t] = t + 1, so z_t = u_{t+1} + u_{t+2} + nu_{t+2}; the last two windows reach the
+    # end of the terminated game and bootstrap from the absorbing state's 0.
+    golden = {"search": [13, 15, 17, 9, 5], "network": [103, 105, 107, 9, 5]}
+    for mode, table in golden.items():
+        assert sorted(targets[mode]) == [0, 1, 2, 3, 4]
+        assert [targets[mode][t] for t in range(5)] == table, mode
+    # Records without network values (older files) fall back to the search values.
+    game.network_values = None
+    config = ReplayConfig(capacity=100, td_steps=2, value_bootstrap="network")
+    buffer = ReplayBuffer(config, (1,), np.float32, 3, discount=1.0, two_player=False)
+    buffer.add(game)
+    batch = buffer.sample(64, 0, np.random.default_rng(0))
+    t = batch.observation[:, 0].astype(int)
+    np.testing.assert_array_equal(batch.target_value[:, 0], [targets["search"][i] for i in t])

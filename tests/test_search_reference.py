@@ -404,6 +404,15 @@ def test_root_value_and_q_values() -> None:
         # return is the Q of the child it went through, so the mean is a visit-weighted Q average.
         mean = (root_values[b] + np.sum(visits * result.q_values[b])) / (1 + num_simulations)
         assert result.root_value[b] == pytest.approx(mean, rel=1e-5, abs=1e-6)
+    # f's own root value comes back unchanged, for the "network" value bootstrap (FIDELITY G9).
+    np.testing.assert_array_equal(result.network_value, root_values.astype(np.float32))
+    assert result.network_value.dtype == np.float32
+    gumbel = gumbel_search(
+        model.root_inference(batch), model.engine_fn(batch), legal,
+        SearchConfig(algorithm="gumbel", num_simulations=num_simulations), discount=0.9,
+        two_player=False, rng=np.random.default_rng(0),
+    )  # fmt: skip
+    np.testing.assert_array_equal(gumbel.network_value, root_values.astype(np.float32))
 
 
 @settings(max_examples=40, deadline=None)

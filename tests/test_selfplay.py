@@ -60,3 +60,21 @@ def test_actor_marks_the_random_moves_that_replaced_the_search_move():
     ).mean()
     # A random move equal to the search's is not marked, so the share is below one half.
     assert 0.15 < share < 0.5
+
+
+def test_actor_records_the_network_value_of_each_root():
+    """network_values[t] is f(h(o_t))'s value, as the search saw it before simulating."""
+    config = load_config(
+        "configs/tictactoe.toml", ["selfplay.games_per_actor=4", "search.num_simulations=4"]
+    )
+    network, _ = build_network(config)
+    search = NetworkSearch(network, config.search, 1.0, two_player=True)
+    actor = SelfPlayActor(make_game(config, 4, seed=0), search, config, np.random.default_rng(0))
+    records = actor.play_games(4)
+    for record in records:
+        assert record.network_values is not None
+        record.validate()
+        root, _ = search.root_inference(record.observations)
+        np.testing.assert_allclose(record.network_values, root.value, rtol=1e-5, atol=1e-6)
+    # The search's mean differs from f's value once simulations back up other values.
+    assert any(not np.allclose(r.network_values, r.root_values) for r in records)

@@ -19,7 +19,7 @@ from mcap.records import Chunk
 from mcap.stream_reader import StreamReader
 
 from muzero.replay import store
-from muzero.replay.records import ARRAY_FIELDS, GameRecord
+from muzero.replay.records import ARRAY_FIELDS, OPTIONAL_STEP_DTYPES, GameRecord
 from muzero.replay.store import (
     DirectoryTailer,
     GameWriter,
@@ -69,6 +69,8 @@ def make_game(index: int, kind: str = "tictactoe", length: int | None = None) ->
         terminated=index % 3 != 0,
         created=1_700_000_000.25 + index,
         explored=explored if explored is not None and explored.any() else None,
+        # Some games carry f's root values (newer actors), others not (older files).
+        network_values=rng.uniform(-1, 1, steps).astype(np.float32) if index % 3 == 1 else None,
     )
 
 
@@ -83,6 +85,13 @@ def assert_same(got: GameRecord, want: GameRecord) -> None:
         assert got.explored is None
     else:
         np.testing.assert_array_equal(got.explored, want.explored, err_msg="explored")
+    for name in OPTIONAL_STEP_DTYPES:
+        a, b = getattr(got, name), getattr(want, name)
+        if b is None:
+            assert a is None, name
+        else:
+            assert a.dtype == b.dtype, name
+            np.testing.assert_array_equal(a, b, err_msg=name)
     for name in ("game_id", "game", "seed", "checkpoint_step", "terminated", "created"):
         assert getattr(got, name) == getattr(want, name), name
         assert type(getattr(got, name)) is type(getattr(want, name)), name
@@ -126,6 +135,8 @@ def test_record_properties_and_outcome() -> None:
         ("observations", np.zeros((5, 2), object), "unsupported dtype"),
         ("to_play", [0, 1, 0, 1, 0], "to_play must be a numpy array"),
         ("actions", np.full(5, 9, np.int64), "actions outside"),
+        ("network_values", np.zeros(5, np.float64), "network_values must be a float32 array"),
+        ("network_values", np.zeros(4, np.float32), r"network_values must be .* shape \(5,\)"),
     ],
 )
 def test_validate_names_the_problem(field: str, value: object, message: str) -> None:
@@ -207,6 +218,27 @@ def test_long_game_split_into_blocks(tmp_path: Path) -> None:
     with open(path, "rb") as f:
         counts = make_reader(f).get_summary().statistics.channel_message_counts
     assert max(counts.values()) > 50
+
+
+def test_optional_array_in_only_some_blocks_skips_that_game(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A game whose blocks disagree on an optional array is reported, not half loaded."""
+    game = make_game(7, "minatar", length=40)
+    assert game.network_values is not None
+    original = store._encode_block
+
+    def drop_from_later_blocks(record: GameRecord, start: int, stop: int) -> bytes:
+        if start == 0 or record.game_id != "minatar-7":
+            return original(record, start, stop)
+        plain = GameRecord(**{**vars(record), "network_values": None})
+        return original(plain, start, stop)
+
+    monkeypatch.setattr(store, "_encode_block", drop_from_later_blocks)
+    (path,) = write_games(tmp_path, [game, make_game(4, "minatar")], block_bytes=2048)
+    result = read_games(path)
+    assert [g.game_id for g in result.games] == ["minatar-4"], result.problems
+    assert any("network_values present in 1 of" in p and "minatar-7" in p for p in result.problems)
 
 
 def test_finished_file_is_valid_mcap_for_seeking_readers(tmp_path: Path) -> None:

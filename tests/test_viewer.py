@@ -151,6 +151,9 @@ def test_render_step_with_model_top_actions_and_plain_observations() -> None:
     model = ModelNumbers(value=np.full(5, 0.125), reward=np.full(5, -0.5))
     frame = render_step(record, 4, model=model, top=2, ascii_only=True)
     assert "value   search -0.500   return +1.000   model +0.125" in frame
+    record.network_values = np.full(5, 0.75, np.float32)  # written by newer actors
+    frame = render_step(record, 4, model=model, top=2, ascii_only=True)
+    assert "value   search -0.500   network +0.750   return +1.000   model +0.125" in frame
     assert "reward  real   +1.000   model -0.500" in frame
     # 5 legal actions: the two likeliest (the chosen 2 first), then ties by action number.
     assert frame.splitlines()[-3:] == [

@@ -148,9 +148,12 @@ class ReplayBuffer:
         length = len(game.actions)
         if length == 0:
             return
+        bootstrap = game.root_values
+        if self.config.value_bootstrap == "network" and game.network_values is not None:
+            bootstrap = game.network_values
         z = n_step_values(
             game.rewards,
-            game.root_values,
+            bootstrap,
             self.config.td_steps,
             self.discount,
             terminated=bool(game.terminated),

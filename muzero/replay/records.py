@@ -19,6 +19,11 @@ STEP_DTYPES: dict[str, np.dtype] = {
 # Every per-step array, in the order the store writes them.
 ARRAY_FIELDS: tuple[str, ...] = ("observations", *STEP_DTYPES)
 
+# Per-step arrays a record may lack (None): older files and hand-made records do not have them.
+OPTIONAL_STEP_DTYPES: dict[str, np.dtype] = {
+    "network_values": np.dtype(np.float32),
+}
+
 
 @dataclass(eq=False)  # field-wise == on arrays is ambiguous, so identity equality is kept
 class GameRecord:
@@ -50,6 +55,9 @@ class GameRecord:
     # (selfplay.random_move_probability) that differs from the search's; n-step value targets
     # stop there, so values are learned for the search's play, not for the random moves.
     explored: np.ndarray | None = None
+    # [T] float32 or None: f's value of the root before the search (from the mover's side), the
+    # bootstrap of `replay.value_bootstrap = "network"` (FIDELITY G9).
+    network_values: np.ndarray | None = None
 
     @property
     def length(self) -> int:
@@ -124,6 +132,12 @@ class GameRecord:
             or self.explored.shape != (steps,)
         ):
             raise ValueError(f"{where}: explored must be a bool array of shape ({steps},)")
+        for name, dtype in OPTIONAL_STEP_DTYPES.items():
+            value = getattr(self, name)
+            if value is not None and (
+                not isinstance(value, np.ndarray) or value.dtype != dtype or value.shape != (steps,)
+            ):
+                raise ValueError(f"{where}: {name} must be a {dtype} array of shape ({steps},)")
         num_actions = self.legal_masks.shape[1]
         if steps and (self.actions.min() < 0 or self.actions.max() >= num_actions):
             raise ValueError(f"{where}: actions outside [0, {num_actions})")

@@ -16,7 +16,8 @@ Channels (one segment)
     JSON header ``{"game_id", "start", "stop", "arrays": [[name, dtype.str, shape, nbytes], ...]}``,
     then each array's C-order bytes in header order. ``dtype.str`` (e.g. ``"|i1"``, ``"<f4"``,
     ``"|b1"``) carries byte order, so arrays round-trip bit for bit. Fields: observations (one frame
-    per step, never stacked), actions, rewards, to_play, legal_masks, root_values, policy_targets.
+    per step, never stacked), actions, rewards, to_play, legal_masks, root_values, policy_targets,
+    and network_values where the record has them (older files lack them).
 ``/step``    JSON with a JSON schema (Foxglove opens and plots it): game_id, index, action, reward,
     to_play, root_value, policy_entropy (``step_records="light"``, the default); ``"full"`` adds
     legal_actions and policy_target lists; ``"none"`` omits the channel. Written for viewing only:
@@ -93,7 +94,7 @@ from muzero.replay.foxglove import (
     policy_entropy,
     raw_image_message,
 )
-from muzero.replay.records import ARRAY_FIELDS, GameRecord
+from muzero.replay.records import ARRAY_FIELDS, OPTIONAL_STEP_DTYPES, GameRecord
 
 FORMAT_VERSION = 1
 ARRAYS_ENCODING = "muzero-arrays-v1"
@@ -170,15 +171,22 @@ def _segment_name(actor: str, seq: int) -> str:
     return f"{actor}-{seq:06d}"
 
 
+def _stored_fields(record: GameRecord) -> tuple[str, ...]:
+    """The array fields this record writes: all required ones and the optional ones it has."""
+    extra = [name for name in OPTIONAL_STEP_DTYPES if getattr(record, name) is not None]
+    return (*ARRAY_FIELDS, *extra)
+
+
 def _encode_block(record: GameRecord, start: int, stop: int) -> bytes:
-    parts = [np.ascontiguousarray(getattr(record, name)[start:stop]) for name in ARRAY_FIELDS]
+    names = _stored_fields(record)
+    parts = [np.ascontiguousarray(getattr(record, name)[start:stop]) for name in names]
     header = {
         "game_id": record.game_id,
         "start": start,
         "stop": stop,
         "arrays": [
             [name, a.dtype.str, list(a.shape), a.nbytes]
-            for name, a in zip(ARRAY_FIELDS, parts, strict=True)
+            for name, a in zip(names, parts, strict=True)
         ],
     }
     head = json.dumps(header, separators=(",", ":")).encode()
@@ -399,7 +407,8 @@ class GameWriter:
         base = int(record.created * 1e9) if record.created > 0 else time.time_ns()
         dt = self.step_interval_ns
         steps = record.length
-        per_step = sum(getattr(record, n)[0:1].nbytes for n in ARRAY_FIELDS) if steps else 1
+        fields = _stored_fields(record)
+        per_step = sum(getattr(record, n)[0:1].nbytes for n in fields) if steps else 1
         stride = max(1, self.block_bytes // max(1, per_step))
         # An empty game still gets one block so obs shape and action count survive.
         starts = list(range(0, steps, stride)) or [0]
@@ -682,6 +691,13 @@ class _Scanner:
                 )
                 for name in ARRAY_FIELDS
             }
+            # Optional arrays (absent in older files) must be in every block or in none.
+            for name in OPTIONAL_STEP_DTYPES:
+                present = sum(name in b[2] for b in blocks)
+                if present and present != len(blocks):
+                    raise ValueError(f"{name} present in {present} of {len(blocks)} array blocks")
+                if present:
+                    arrays[name] = np.concatenate([b[2][name] for b in blocks])
             game = GameRecord(
                 **arrays,
                 game_id=gid,

@@ -25,12 +25,14 @@ def n_step_values(
 ) -> np.ndarray:
     """z_t = sum_{i<n} d^i u_{t+1+i} + d^n nu_{t+n} for every t of one game [T] -> [T].
 
-    `discount` is the per-ply factor d (use `ply_discount`). td_steps = 0 means Monte Carlo
-    (n = infinity). Past the end of a terminated game the bootstrap term is 0 (absorbing states);
-    for a cut (truncated) game the bootstrap falls back to the last stored root value nu_{T-1}.
+    nu [T] is `root_values`: the stored search values, or f's values before the search
+    (`replay.value_bootstrap = "network"`). `discount` is the per-ply factor d (use
+    `ply_discount`). td_steps = 0 means Monte Carlo (n = infinity). Past the end of a terminated
+    game the bootstrap term is 0 (absorbing states); for a cut (truncated) game the bootstrap
+    falls back to the last stored value nu_{T-1}.
 
     `explored` [T] marks moves that were random exploration, not the search's choice. A window
-    stops at the first such move j >= t and bootstraps from the search value there, nu_j, which
+    stops at the first such move j >= t and bootstraps from the value there, nu_j, which
     does not depend on the move taken (Watkins' Q(lambda) cuts its traces at exploratory actions
     for the same reason): z_t = sum_{i<j-t} d^i u_{t+1+i} + d^(j-t) nu_j, so z_t = nu_t at j = t.
     """

@@ -470,7 +470,10 @@ def render_step(
         model_value = f"   {model.label} {_num(float(model.value[t]))}"
         model_reward = f"   {model.label} {_num(float(model.reward[t]))}"
     lines.append(f"action {action}")
-    lines.append(f"value   search {_num(value)}   return {_num(ret)}{model_value}")
+    # f's value when the actor played the move (newer records), beside the search's mean.
+    played = record.network_values
+    network = f"   network {_num(float(played[t]))}" if played is not None else ""
+    lines.append(f"value   search {_num(value)}{network}   return {_num(ret)}{model_value}")
     lines.append(f"reward  real   {_num(reward)}{model_reward}")
     legal = np.flatnonzero(record.legal_masks[t])
     policy = record.policy_targets[t]
@@ -684,6 +687,8 @@ def game_json(view: GameView, path: str) -> dict[str, Any]:
             "policy_entropy": float(entropy[t]),
             "observation": r.observations[t].tolist(),
         }
+        if r.network_values is not None:
+            step["network_value"] = _floats(r.network_values[t : t + 1])[0]
         if view.model is not None:
             step["model_value"] = _floats(view.model.value[t : t + 1])[0]
             step["model_reward"] = _floats(view.model.reward[t : t + 1])[0]

@@ -295,4 +295,5 @@ def gumbel_search(
         q_values=q_values,
         policy_target=policy_target,
         action=action,
+        network_value=value.astype(np.float32),
     )

@@ -41,6 +41,7 @@ class SearchResult:
     q_values: np.ndarray  # [B, A] float32, r + discount*sign*V(child) at the root; 0 if unvisited
     policy_target: np.ndarray  # [B, A] float32, visits (PUCT) or improved policy (Gumbel)
     action: np.ndarray  # [B] int64, the action to play
+    network_value: np.ndarray  # [B] float32, f's value at the root, before any simulation
 
 
 def check_inputs(

@@ -206,4 +206,5 @@ def puct_search(
         q_values=q_values,
         policy_target=visit_policy(visits),
         action=sample_action(visits, temperature, rng),
+        network_value=value.astype(np.float32),
     )
