@@ -486,6 +486,32 @@ def test_search_rejects_bad_input() -> None:
                two_player=False, rng=np.random.default_rng(0))  # fmt: skip
 
 
+@pytest.mark.parametrize("temperature", [1.0, 0.5, 0.25])
+def test_gumbel_temperature_samples_the_sharpened_prior(temperature: float) -> None:
+    """With equal Q and one visit per action, the acted move ~ softmax(log pi / T)."""
+    batch, num_actions = 20_000, 3
+    prior = np.array([0.6, 0.3, 0.1])
+    root = RootInference(
+        value=np.zeros(batch, np.float32),
+        prior_logits=np.tile(np.log(prior), (batch, 1)).astype(np.float32),
+    )
+
+    def flat(parent: np.ndarray, action: np.ndarray, node: int) -> RecurrentInference:
+        zeros = np.zeros(batch, np.float32)
+        return RecurrentInference(zeros, zeros, np.zeros((batch, num_actions), np.float32))
+
+    config = SearchConfig(algorithm="gumbel", num_simulations=3, max_num_considered_actions=3)
+    result = gumbel_search(
+        root, flat, np.ones((batch, num_actions), bool), config, discount=1.0, two_player=False,
+        rng=np.random.default_rng(0), temperature=temperature,
+    )  # fmt: skip
+    assert np.all(result.visit_counts == 1)
+    expected = prior ** (1 / temperature) / np.sum(prior ** (1 / temperature))
+    frequency = np.bincount(result.action, minlength=num_actions) / batch
+    # 4 binomial standard errors at 20k draws is at most 0.014.
+    np.testing.assert_allclose(frequency, expected, atol=0.014)
+
+
 def test_gumbel_top_k_picks_the_first_actions() -> None:
     # With n = m every considered action gets exactly one visit: the top m of g + logits (G1).
     num_actions, m = 7, 3

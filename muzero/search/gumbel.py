@@ -9,8 +9,10 @@ best-scoring root action among the most visited (G3).
 Decisions:
 - `add_noise=False` sets the Gumbel noise to 0 (mctx's gumbel_scale = 0, for evaluation); there is
   never Dirichlet noise (G1);
-- `temperature` 0 drops g from the final choice (greedy on log pi + sigma among the most visited);
-  any T > 0 keeps it, since g already makes the action a sample of the improved policy;
+- `temperature` T scales g in the final choice: argmax of T g + log pi + sigma among the most
+  visited samples softmax((log pi + sigma) / T) where those actions tie on visits, so T = 1 is
+  the paper's (a sample of the improved policy), T = 0 is greedy, and the Atari schedule's
+  0.5 and 0.25 (FIDELITY 3.13) sharpen it as they sharpen PUCT's visit sampling;
 - at the root, completed Q is min-max rescaled over the legal actions only (mctx also counts the
   v_mix of illegal actions, which matters only once every legal action is visited);
 - the root starts at N = 1 with its own network value, as for PUCT; ties go to the lowest index;
@@ -205,7 +207,7 @@ def gumbel_root_outputs(
     node_raw_value: np.ndarray,
     root_legal: np.ndarray,
     gumbel: np.ndarray,
-    greedy: np.ndarray,
+    noise_weight: np.ndarray,
     maxvisit_init: float,
     value_scale: float,
     rescale: bool,
@@ -215,8 +217,8 @@ def gumbel_root_outputs(
 ) -> None:
     """Fill policy_target [B, A] with pi' over the legal actions (G6) and action [B] by G3.
 
-    G3: among the legal actions with the most visits, argmax of g + log pi + sigma(completedQ);
-    g is left out where greedy[b].
+    G3: among the legal actions with the most visits, argmax of T g + log pi + sigma(completedQ),
+    with T = noise_weight[b] [B] the acting temperature (0: greedy).
     """
     batch, _, num_actions = children_visits.shape
     sigma = np.empty(num_actions, np.float64)
@@ -240,7 +242,7 @@ def gumbel_root_outputs(
         for a in range(num_actions):
             if not root_legal[b, a] or children_visits[b, 0, a] != most:
                 continue
-            noise = 0.0 if greedy[b] else gumbel[b, a]
+            noise = noise_weight[b] * gumbel[b, a] if noise_weight[b] > 0.0 else 0.0
             score = max(noise + children_logprior[b, 0, a] + sigma[a], _LOW_SCORE)
             if best < 0 or score > best_score:
                 best_score = score
@@ -264,7 +266,7 @@ def gumbel_search(
     value, logits, legal = check_inputs(root, legal_mask, discount)
     batch, num_actions = logits.shape
     num_simulations = config.num_simulations
-    greedy = temperatures(temperature, batch) == 0.0
+    noise_weight = temperatures(temperature, batch)
     logprior = masked_log_softmax(logits, legal)
     prior = np.exp(logprior)
     scale = config.gumbel_scale if add_noise else 0.0
@@ -284,7 +286,7 @@ def gumbel_search(
         run_simulations(tree, recurrent_fn, num_simulations, gumbel_simulate, params)
         gumbel_root_outputs(
             tree.children_visits, tree.children_q, tree.children_prior, tree.children_logprior,
-            tree.node_raw_value, tree.root_legal, gumbel, greedy, config.maxvisit_init,
+            tree.node_raw_value, tree.root_legal, gumbel, noise_weight, config.maxvisit_init,
             config.value_scale, config.rescale_values, config.rescale_epsilon, policy_target,
             action,
         )  # fmt: skip
