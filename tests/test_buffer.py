@@ -24,8 +24,15 @@ def make_game(length: int, num_actions: int = 3, offset: float = 0.0, terminated
     )
 
 
-def make_buffer(capacity=1000, td_steps=1, prioritized=False, two_player=False):
-    config = ReplayConfig(capacity=capacity, td_steps=td_steps, prioritized=prioritized)
+def make_buffer(
+    capacity=1000, td_steps=1, prioritized=False, two_player=False, value_bootstrap="search"
+):
+    config = ReplayConfig(
+        capacity=capacity,
+        td_steps=td_steps,
+        prioritized=prioritized,
+        value_bootstrap=value_bootstrap,
+    )
     return ReplayBuffer(config, (1,), np.float32, 3, discount=1.0, two_player=two_player)
 
 
@@ -154,8 +161,7 @@ def test_network_bootstrap_uses_the_network_values():
     game.network_values = np.full(5, 100.0, np.float32)
     targets = {}
     for mode in ("search", "network"):
-        config = ReplayConfig(capacity=100, td_steps=2, value_bootstrap=mode)
-        buffer = ReplayBuffer(config, (1,), np.float32, 3, discount=1.0, two_player=False)
+        buffer = make_buffer(td_steps=2, value_bootstrap=mode)
         buffer.add(game)
         batch = buffer.sample(64, 0, np.random.default_rng(0))
         t = batch.observation[:, 0].astype(int)
@@ -168,8 +174,7 @@ def test_network_bootstrap_uses_the_network_values():
         assert [targets[mode][t] for t in range(5)] == table, mode
     # Records without network values (older files) fall back to the search values.
     game.network_values = None
-    config = ReplayConfig(capacity=100, td_steps=2, value_bootstrap="network")
-    buffer = ReplayBuffer(config, (1,), np.float32, 3, discount=1.0, two_player=False)
+    buffer = make_buffer(td_steps=2, value_bootstrap="network")
     buffer.add(game)
     batch = buffer.sample(64, 0, np.random.default_rng(0))
     t = batch.observation[:, 0].astype(int)

@@ -126,13 +126,8 @@ class GameRecord:
                 f"{where}: legal_masks has {self.legal_masks.shape[1]} actions, "
                 f"policy_targets has {self.policy_targets.shape[1]}"
             )
-        if self.explored is not None and (
-            not isinstance(self.explored, np.ndarray)
-            or self.explored.dtype != np.bool_
-            or self.explored.shape != (steps,)
-        ):
-            raise ValueError(f"{where}: explored must be a bool array of shape ({steps},)")
-        for name, dtype in OPTIONAL_STEP_DTYPES.items():
+        # explored goes in the /game summary, the others as /arrays; all are [T] or None.
+        for name, dtype in {"explored": np.dtype(np.bool_), **OPTIONAL_STEP_DTYPES}.items():
             value = getattr(self, name)
             if value is not None and (
                 not isinstance(value, np.ndarray) or value.dtype != dtype or value.shape != (steps,)
