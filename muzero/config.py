@@ -164,7 +164,9 @@ class ReplayConfig:
     # at the root (the MuZero pseudocode), or "network", f's value there before the search, from
     # the network that played the move (Gumbel MuZero bootstraps from a value network: FIDELITY
     # G9). Records without network values (older files) fall back to the search value.
-    value_bootstrap: Literal["search", "network"] = "search"
+    # "target": the learner's target network theta^- at sample time, as MuZero Reanalyse
+    # (FIDELITY 5.2): a fresh value however old the record (training.target_update_interval).
+    value_bootstrap: Literal["search", "network", "target"] = "search"
     # Apply a random symmetry of the board (as the game declares them) to each sample: AlphaGo
     # Zero's augmentation, not in the MuZero paper. Games without symmetries ignore it.
     augment_symmetries: bool = False
@@ -195,6 +197,10 @@ class TrainingConfig:
     # between g's unrolled states and h of the real observations, through network's projector.
     # 0 (the MuZero paper) skips it.
     consistency_loss_weight: float = field(default=0.0, metadata=_range(0.0))
+    # Learner steps between copies of the network into the target network theta^- that closes
+    # value targets under replay.value_bootstrap = "target" (EfficientZero: 200; 1: the current
+    # network). Unused otherwise.
+    target_update_interval: int = field(default=200, metadata=_range(1))
     checkpoint_interval: int = field(default=100, metadata=_range(1))
     # Training steps per new self-play position; 0 lets both sides run free.
     train_ratio: float = field(default=0.0, metadata=_range(0.0))

@@ -13,6 +13,8 @@ directly by lr * c per step and leaves biases and norm gains alone.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -189,7 +191,32 @@ def sample_batch(buffer: ReplayBuffer, config: TrainingConfig, rng: np.random.Ge
         config.num_unroll_steps,
         rng,
         next_observations=config.consistency_loss_weight > 0,
+        bootstrap_observations=buffer.config.value_bootstrap == "target",
     )
+
+
+@torch.no_grad()
+def close_value_targets(
+    network: MuZeroNetwork, batch: Batch, device: torch.device | str = "cpu"
+) -> Batch:
+    """`batch` with z_{t+k} = reward sum + d^n v(h(o_{t+k+n})) [B, K+1] from `network`'s f
+    (the target network of MuZero Reanalyse, FIDELITY 5.2); windows without a bootstrap keep
+    their reward sum."""
+    if batch.bootstrap_observation is None:
+        raise ValueError(
+            "the batch has no bootstrap observations: sample it with "
+            "buffer.sample(..., bootstrap_observations=True)"
+        )
+    discount = batch.bootstrap_discount  # [B, K+1]
+    need = np.flatnonzero(discount > 0)  # only windows that bootstrap need the network
+    values = np.zeros(discount.size, np.float32)
+    if need.size:
+        observation = batch.bootstrap_observation.reshape(-1, *batch.observation.shape[1:])
+        network.eval()
+        out = network.initial_inference(torch.as_tensor(observation[need], device=device))
+        values[need] = out.value.float().cpu().numpy()
+    z = batch.value_reward_sum + discount * values.reshape(discount.shape)
+    return dataclasses.replace(batch, target_value=z.astype(np.float32))
 
 
 def learning_rate(step: int, config: TrainingConfig) -> float:
@@ -247,9 +274,28 @@ class Learner:
         self.device = device
         self.optimizer = make_optimizer(network, config)
         self.step = 0
+        # theta^-, made on the first batch that needs it and refreshed every
+        # `target_update_interval` steps from then on.
+        self.target_network: MuZeroNetwork | None = None
+        self._target_step = 0
+
+    def _target(self) -> MuZeroNetwork:
+        """The target network, refreshed from the network when it is due."""
+        if self.target_network is None:
+            self.target_network = copy.deepcopy(self.network)
+            self._target_step = self.step
+        elif self.step - self._target_step >= self.config.target_update_interval:
+            self.target_network.load_state_dict(self.network.state_dict())
+            self._target_step = self.step
+        return self.target_network
 
     def train_step(self, batch: Batch) -> dict[str, float]:
-        """One gradient step on `batch`; returns the losses and the learning rate used."""
+        """One gradient step on `batch`; returns the losses and the learning rate used.
+
+        A batch with bootstrap observations gets its value targets closed by the target
+        network first (`replay.value_bootstrap = "target"`)."""
+        if batch.bootstrap_observation is not None:
+            batch = close_value_targets(self._target(), batch, self.device)
         self.network.train()
         lr = learning_rate(self.step, self.config)
         for group in self.optimizer.param_groups:

@@ -179,3 +179,29 @@ def test_network_bootstrap_uses_the_network_values():
     batch = buffer.sample(64, 0, np.random.default_rng(0))
     t = batch.observation[:, 0].astype(int)
     np.testing.assert_array_equal(batch.target_value[:, 0], [targets["search"][i] for i in t])
+
+
+@pytest.mark.parametrize("terminated", [True, False])
+def test_bootstrap_observations_close_to_the_stored_targets(terminated):
+    """Reward sum + discount * nu(bootstrap observation) rebuilds every stored z_{t+k}."""
+    buffer = make_buffer(td_steps=2)
+    games = [make_game(5, terminated=terminated), make_game(3, offset=100.0)]
+    for game in games:
+        game.root_values = (10.0 + game.observations[:, 0]).astype(np.float32)
+        buffer.add(game)
+    batch = buffer.sample(64, 3, np.random.default_rng(0), bootstrap_observations=True)
+    assert batch.bootstrap_observation.shape == (64, 4, 1)
+    # Observations count the step (plus the game's offset), so nu(o) = 10 + o.
+    closed = batch.value_reward_sum + batch.bootstrap_discount * (
+        10.0 + batch.bootstrap_observation[..., 0]
+    )
+    np.testing.assert_allclose(closed, batch.target_value, atol=1e-5)
+    # The windows reach two steps ahead (fewer near the end) and never leave their own game.
+    ahead = batch.bootstrap_observation[..., 0] - batch.observation[:, :1]
+    real = batch.policy_mask > 0
+    assert ahead[real].max() <= 2 + 3 and ahead[real].min() >= 0
+    assert ((batch.bootstrap_observation >= 100) == (batch.observation[:, None] >= 100))[real].all()
+    # Past the end of a game the target is the absorbing state's 0: no reward, no bootstrap.
+    assert (batch.value_reward_sum[~real] == 0).all()
+    assert (batch.bootstrap_discount[~real] == 0).all()
+    assert buffer.sample(4, 3, np.random.default_rng(0)).bootstrap_observation is None

@@ -11,6 +11,7 @@ from muzero.config import NetworkConfig, TrainingConfig
 from muzero.learner import (
     Learner,
     NonFiniteLossError,
+    close_value_targets,
     make_optimizer,
     negative_cosine_similarity,
     scale_gradient,
@@ -267,3 +268,60 @@ def test_consistency_needs_next_observations():
     batch.next_observation = None
     with pytest.raises(ValueError, match="next_observations=True"):
         unrolled_loss(network, batch, config)
+
+
+def bootstrapping_batch(batch: Batch, seed: int = 1) -> Batch:
+    """`batch` with the bootstrap fields a `value_bootstrap = "target"` buffer adds."""
+    rng = np.random.default_rng(seed)
+    shape = batch.target_value.shape
+    discount = rng.choice([0.0, 0.5, 0.9], shape).astype(np.float32)
+    return dataclasses.replace(
+        batch,
+        value_reward_sum=rng.normal(size=shape).astype(np.float32),
+        bootstrap_discount=discount,
+        bootstrap_observation=rng.integers(0, 2, (*shape, *batch.observation.shape[1:])).astype(
+            batch.observation.dtype
+        ),
+    )
+
+
+def test_close_value_targets_uses_the_network_value_at_the_bootstrap():
+    torch.manual_seed(0)
+    network = MuZeroNetwork((2, 3, 3), 9, NetworkConfig(backbone="mlp"))
+    batch = bootstrapping_batch(real_batch())
+    closed = close_value_targets(network, batch)
+    flat = batch.bootstrap_observation.reshape(-1, 2, 3, 3)
+    with torch.no_grad():
+        v = network.initial_inference(torch.as_tensor(flat)).value.numpy().reshape(-1, K + 1)
+    expected = batch.value_reward_sum + batch.bootstrap_discount * v
+    np.testing.assert_allclose(closed.target_value, expected, rtol=1e-5, atol=1e-6)
+    # Windows without a bootstrap (the end of a terminated game) are their reward sum exactly.
+    none = batch.bootstrap_discount == 0
+    np.testing.assert_array_equal(closed.target_value[none], batch.value_reward_sum[none])
+    with pytest.raises(ValueError, match="bootstrap_observations=True"):
+        close_value_targets(network, real_batch())
+
+
+def test_target_network_refreshes_every_interval():
+    """theta^- is the network as of the last refresh, every `target_update_interval` steps."""
+    torch.manual_seed(0)
+    network = MuZeroNetwork((2, 3, 3), 9, NetworkConfig(backbone="mlp"))
+    config = TrainingConfig(num_unroll_steps=K, learning_rate=0.01, target_update_interval=3)
+    learner = Learner(network, config)
+    batch = bootstrapping_batch(real_batch())
+
+    def params(model):
+        return torch.cat([p.detach().flatten() for p in model.parameters()]).clone()
+
+    snapshots = []
+    for _ in range(7):
+        snapshots.append(params(network))  # before the step: what a refresh now would copy
+        learner.train_step(batch)
+        assert not torch.equal(params(learner.target_network), params(network))
+        refreshed = (learner.step - 1) // 3 * 3  # the step at which the last refresh happened
+        assert torch.equal(params(learner.target_network), snapshots[refreshed])
+    # Its value is what closes the targets: one step on the closed batch matches.
+    twin = MuZeroNetwork((2, 3, 3), 9, NetworkConfig(backbone="mlp"))
+    twin.load_state_dict(network.state_dict())
+    expected = unrolled_loss(twin, close_value_targets(learner.target_network, batch), config)
+    assert learner.train_step(batch)["value_loss"] == pytest.approx(expected.value, rel=1e-5)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from muzero.replay.targets import n_step_values, ply_discount, reward_targets
+from muzero.replay.targets import n_step_values, n_step_windows, ply_discount, reward_targets
 
 REWARDS = np.array([1, 0, 2, 0, 0, 1], np.float32)
 ROOT_VALUES = np.array([5, 4, 3, 2, 1, 0.5], np.float32)
@@ -83,3 +83,34 @@ def test_brute_force_agrees_with_exploration_cuts():
             if end < length:
                 expected += d ** (end - t) * v[end]
             assert z[t] == pytest.approx(expected, abs=1e-4)
+
+
+def test_n_step_windows_golden():
+    """Each window's reward sum, and where and with what discount it bootstraps."""
+    w = n_step_windows(REWARDS, td_steps=2, discount=0.9)
+    np.testing.assert_allclose(w.reward_sum, [1.0, 1.8, 2.0, 0.0, 0.9, 1.0], atol=1e-6)
+    np.testing.assert_array_equal(w.bootstrap_index, [2, 3, 4, 5, 5, 5])
+    # The windows of t = 4, 5 reach the end of the terminated game: no bootstrap.
+    np.testing.assert_allclose(w.bootstrap_discount, [0.81] * 4 + [0.0, 0.0], atol=1e-6)
+    # Cut (truncated) at step 5, the last windows close on nu_5 instead.
+    cut = n_step_windows(REWARDS, td_steps=2, discount=0.9, terminated=False)
+    np.testing.assert_array_equal(cut.bootstrap_index, [2, 3, 4, 5, 5, 5])
+    np.testing.assert_allclose(cut.bootstrap_discount, [0.81] * 4 + [0.9, 1.0], atol=1e-6)
+    np.testing.assert_allclose(cut.reward_sum[4:], [0.0, 0.0], atol=1e-6)
+    # A window stops at an exploration move (step 2) and closes there at discount d^(j - t).
+    explored = np.array([0, 0, 1, 0, 0, 0], bool)
+    ex = n_step_windows(REWARDS, td_steps=3, discount=0.5, explored=explored)
+    np.testing.assert_array_equal(ex.bootstrap_index[:3], [2, 2, 2])
+    np.testing.assert_allclose(ex.bootstrap_discount[:3], [0.25, 0.5, 1.0])
+    np.testing.assert_allclose(ex.reward_sum[:3], [1.0, 0.0, 0.0])
+
+
+def test_windows_closed_with_stored_values_are_the_n_step_values():
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        length, n, d = int(rng.integers(1, 12)), int(rng.integers(0, 6)), float(rng.uniform(-1, 1))
+        r, v = rng.normal(size=length), rng.normal(size=length)
+        terminated = bool(rng.integers(2))
+        explored = rng.random(length) < 0.2
+        w = n_step_windows(r, n, d, terminated, explored)
+        np.testing.assert_array_equal(w.close(v), n_step_values(r, v, n, d, terminated, explored))

@@ -3,7 +3,9 @@
 Positions of all games live in one set of flat arrays (position i belongs to game `game_of[i]`
 at step `step_of[i]`). The oldest games are evicted once more than `capacity` positions are held.
 Value targets are computed once when a game is added (they only depend on the stored rewards and
-search values), so sampling is pure gathering. One frame is held per step; with
+values), so sampling is pure gathering; with `replay.value_bootstrap = "target"` the buffer also
+hands out each window's reward sum and bootstrap observation, and the learner closes the window
+with its target network's value (FIDELITY 5.2). One frame is held per step; with
 `stack_frames` S > 1 the network's input (S frames and S action planes) is assembled at sample
 time by `muzero.stacking`, exactly as the actor assembles it when acting. Records cut from
 unfinished episodes hold context and lookahead steps that are never sampled themselves.
@@ -17,7 +19,7 @@ import numpy as np
 
 from muzero.config import ReplayConfig
 from muzero.replay.records import GameRecord
-from muzero.replay.targets import n_step_values, ply_discount
+from muzero.replay.targets import n_step_windows, ply_discount
 from muzero.stacking import stack_from_flat
 
 
@@ -39,6 +41,12 @@ class Batch:
     # [B, K, *obs_shape] observations at t+1..t+K, for the consistency loss (else None); real
     # where policy_mask[:, 1:] is 1
     next_observation: np.ndarray | None = None
+    # For a learner that bootstraps itself (else None): z_{t+k} = value_reward_sum
+    # + bootstrap_discount * v(bootstrap_observation), with bootstrap_discount 0 where the window
+    # reaches the end of a terminated game or lies past it.
+    value_reward_sum: np.ndarray | None = None  # [B, K+1] float32
+    bootstrap_discount: np.ndarray | None = None  # [B, K+1] float32
+    bootstrap_observation: np.ndarray | None = None  # [B, K+1, *obs_shape]
 
 
 class _Growable:
@@ -125,6 +133,10 @@ class ReplayBuffer:
         self._action = _Growable((), np.int64)
         self._reward = _Growable((), np.float32)
         self._value = _Growable((), np.float32)
+        # Each position's n-step window without its bootstrap (targets.n_step_windows).
+        self._reward_sum = _Growable((), np.float32)
+        self._bootstrap_offset = _Growable((), np.int64)  # j - t: where the window closes
+        self._bootstrap_discount = _Growable((), np.float32)
         self._policy = _Growable((num_actions,), np.float32)
         self._priority = _Growable((), np.float64)
         self._steps_left = _Growable((), np.int64)  # T - t: positions left in the game from here
@@ -148,17 +160,18 @@ class ReplayBuffer:
         length = len(game.actions)
         if length == 0:
             return
-        bootstrap = game.root_values
-        if self.config.value_bootstrap == "network" and game.network_values is not None:
-            bootstrap = game.network_values
-        z = n_step_values(
+        windows = n_step_windows(
             game.rewards,
-            bootstrap,
             self.config.td_steps,
             self.discount,
             terminated=bool(game.terminated),
             explored=game.explored,
         )
+        # "target" closes windows in the learner; the stored z (search values) seeds priorities.
+        nu = game.root_values
+        if self.config.value_bootstrap == "network" and game.network_values is not None:
+            nu = game.network_values
+        z = windows.close(nu)
         sampleable = np.zeros(length, bool)
         sampleable[game.context : length - game.lookahead] = True
         if not sampleable.any():
@@ -167,6 +180,9 @@ class ReplayBuffer:
         self._action.extend(np.asarray(game.actions, np.int64))
         self._reward.extend(np.asarray(game.rewards, np.float32))
         self._value.extend(z)
+        self._reward_sum.extend(windows.reward_sum.astype(np.float32))
+        self._bootstrap_offset.extend(windows.bootstrap_index - np.arange(length))
+        self._bootstrap_discount.extend(windows.bootstrap_discount.astype(np.float32))
         self._policy.extend(np.asarray(game.policy_targets, np.float32))
         # Priority |nu - z| at insertion (App. G); a small floor keeps every position sampleable.
         priority = np.abs(np.asarray(game.root_values, np.float64) - z) + 1e-6
@@ -190,6 +206,9 @@ class ReplayBuffer:
                 self._action,
                 self._reward,
                 self._value,
+                self._reward_sum,
+                self._bootstrap_offset,
+                self._bootstrap_discount,
                 self._policy,
                 self._priority,
                 self._steps_left,
@@ -234,9 +253,11 @@ class ReplayBuffer:
         num_unroll_steps: int,
         rng: np.random.Generator,
         next_observations: bool = False,
+        bootstrap_observations: bool = False,
     ) -> Batch:
         """Sample B positions and gather their K-step windows with absorbing states past the end;
-        `next_observations` also gathers the observations at t+1..t+K."""
+        `next_observations` also gathers the observations at t+1..t+K, `bootstrap_observations`
+        the observations that close each value target's window (with their reward sums)."""
         if len(self) == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         index, weight = self._sample_indices(batch_size, rng)
@@ -263,6 +284,18 @@ class ReplayBuffer:
         if next_observations:
             flat = self._observations(pos[:, 1:].reshape(-1))  # past the end: masked by `inside`
             next_observation = flat.reshape(batch_size, num_unroll_steps, *flat.shape[1:])
+        bootstrap = {}
+        if bootstrap_observations:
+            # No symmetry needed: a value does not depend on the board's orientation.
+            bootstrap_pos = np.minimum(pos + self._bootstrap_offset.view[pos], last)
+            flat = self._observations(bootstrap_pos.reshape(-1))
+            reward_sum = np.where(inside, self._reward_sum.view[pos], 0.0)
+            discount = np.where(inside, self._bootstrap_discount.view[pos], 0.0)
+            bootstrap = {
+                "value_reward_sum": reward_sum.astype(np.float32),
+                "bootstrap_discount": discount.astype(np.float32),
+                "bootstrap_observation": flat.reshape(*pos.shape, *flat.shape[1:]),
+            }
         if self._symmetries:
             observation, next_observation, actions, policy = self._augment(
                 observation, next_observation, actions, policy, rng
@@ -279,6 +312,7 @@ class ReplayBuffer:
             index=index.astype(np.int64),
             reward_mask=(reward_inside | terminated).astype(np.float32),
             next_observation=next_observation,
+            **bootstrap,
         )
 
     def _augment(
@@ -315,7 +349,8 @@ class ReplayBuffer:
     def resident_bytes(self) -> int:
         """Bytes of the arrays behind the buffer (allocated, not only the live part)."""
         arrays = (
-            self._obs, self._action, self._reward, self._value, self._policy, self._priority,
+            self._obs, self._action, self._reward, self._value, self._reward_sum,
+            self._bootstrap_offset, self._bootstrap_discount, self._policy, self._priority,
             self._steps_left, self._terminated, self._offset, self._sampleable,
         )  # fmt: skip
         return sum(a.data.nbytes for a in arrays)
