@@ -4,6 +4,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from muzero.config import load_config
 from muzero.environment import build_network, make_game
@@ -36,10 +37,13 @@ def test_evaluate_episodes_returns_one_value_per_episode():
     assert returns.shape == (5,) and (returns >= 1).all() and (returns <= 500).all()
 
 
-def test_cartpole_sync_run_lowers_the_loss_and_evaluates(tmp_path):
+@pytest.mark.parametrize("bootstrap", ["search", "target"])
+def test_cartpole_sync_run_lowers_the_loss_and_evaluates(tmp_path, bootstrap):
     config = load_config(
         CARTPOLE,
         [
+            f"replay.value_bootstrap={bootstrap}",
+            "training.target_update_interval=50",
             "training.training_steps=120",
             "training.min_replay_positions=200",
             "training.log_interval_seconds=0",
@@ -59,3 +63,7 @@ def test_cartpole_sync_run_lowers_the_loss_and_evaluates(tmp_path):
     losses = [m["loss"] for m in metrics if "loss" in m]
     assert np.mean(losses[-10:]) < 0.9 * np.mean(losses[:10])
     assert any("eval_mean_return" in m for m in metrics)
+    if bootstrap == "target":  # theta^- was made at the first step and refreshed at 50 and 100
+        assert session.learner._target_step == 100
+    else:
+        assert session.learner.target_network is None
