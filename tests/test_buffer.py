@@ -196,11 +196,12 @@ def test_bootstrap_observations_close_to_the_stored_targets(terminated):
         10.0 + batch.bootstrap_observation[..., 0]
     )
     np.testing.assert_allclose(closed, batch.target_value, atol=1e-5)
-    # The windows reach two steps ahead (fewer near the end) and never leave their own game.
-    ahead = batch.bootstrap_observation[..., 0] - batch.observation[:, :1]
+    # Step t + k closes at t + k + 2, or at its game's last step (index L - 1) near the end.
+    offset = np.where(batch.observation[:, :1] >= 100, 100.0, 0.0)  # [B, 1]
+    t, length = batch.observation[:, :1] - offset, np.where(offset > 0, 3, 5)
+    step = np.minimum(t + np.arange(4) + 2, length - 1)
     real = batch.policy_mask > 0
-    assert ahead[real].max() <= 2 + 3 and ahead[real].min() >= 0
-    assert ((batch.bootstrap_observation >= 100) == (batch.observation[:, None] >= 100))[real].all()
+    np.testing.assert_array_equal(batch.bootstrap_observation[..., 0][real], (step + offset)[real])
     # Past the end of a game the target is the absorbing state's 0: no reward, no bootstrap.
     assert (batch.value_reward_sum[~real] == 0).all()
     assert (batch.bootstrap_discount[~real] == 0).all()
