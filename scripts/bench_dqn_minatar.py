@@ -17,7 +17,7 @@ is that, the mean of the last `--window` training episodes. `final_mean_return` 
 network's greedy return (epsilon 0, sticky actions still on) over `--episodes` episodes, the
 measure bench_minatar.py reports for MuZero.
 
-Usage: python scripts/bench_dqn_minatar.py GAME [--minutes 60] [--threads 1]
+Usage: python scripts/bench_dqn_minatar.py GAME [--minutes 60] [--threads 1] [--save PATH]
     GAME: breakout, asterix, freeway, seaquest, space_invaders
 Progress and curve points go to stdout as JSON lines; the last line is one JSON object.
 """
@@ -145,6 +145,9 @@ def main() -> None:
     parser.add_argument("--max-moves", type=int, default=None, help="default: the game's config")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--log-seconds", type=float, default=60.0)
+    parser.add_argument(
+        "--save", default=None, metavar="PATH", help="save the last Q-network's weights here"
+    )
     args = parser.parse_args()
     settings = game_config(args.game)
     sticky = settings.sticky_action_prob if args.sticky is None else args.sticky
@@ -221,6 +224,8 @@ def main() -> None:
             print(json.dumps(point), flush=True)
 
     seconds = time.time() - start
+    if args.save:
+        torch.save({"game": args.game, "state_dict": net.state_dict()}, args.save)
     returns = greedy_returns(
         net, settings.name, args.episodes, sticky, args.seed + 10_000, max_moves
     )

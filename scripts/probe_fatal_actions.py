@@ -14,7 +14,11 @@ MinAtar's spawns happen inside a step, so a copy of the game with its random sta
 same spawn: "fatal" is exact for the state the agent was in, including hazards it could not see
 (a car or enemy whose move timer is hidden), so even a perfect model stays below 1.
 
+`--dqn` scores a Q-network saved by `bench_dqn_minatar.py --save` the same way (its Q is both
+the policy and the one-step Q), so the yardstick's Q can be compared with the model's.
+
 Usage: python scripts/probe_fatal_actions.py CHECKPOINT [--episodes 10] [--act raw|q|search]
+       python scripts/probe_fatal_actions.py DQN_FILE --dqn [--episodes 10]
 The last line of output is one JSON object.
 """
 
@@ -57,6 +61,27 @@ def pair_wins(scores: np.ndarray, fatal: np.ndarray) -> list[bool]:
     return list((scores[fatal][:, None] < scores[~fatal][None, :]).ravel())
 
 
+class DQNScorer:
+    """A Q-network saved by `bench_dqn_minatar.py --save`, scored like the model: its Q [A]
+    stands for both the policy logits and the one-step Q."""
+
+    def __init__(self, path: str):
+        from bench_dqn_minatar import QNetwork, game_config, to_planes
+
+        saved = torch.load(path, map_location="cpu", weights_only=True)
+        self.game = game_config(saved["game"])
+        weights = saved["state_dict"]
+        self.net = QNetwork(weights["conv.weight"].shape[1], weights["q.weight"].shape[0])
+        self.net.load_state_dict(weights)
+        self.to_planes = to_planes
+        self.step = None
+
+    def scores(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        with torch.inference_mode():
+            q = self.net(torch.from_numpy(self.to_planes(observation)).float()[None])[0].numpy()
+        return q, q
+
+
 def main() -> None:
     """Parse arguments, play the episodes and print the probe's figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -64,34 +89,50 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--act", choices=("raw", "q", "search"), default="raw")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--dqn",
+        action="store_true",
+        help="CHECKPOINT is a Q-network saved by bench_dqn_minatar.py --save (acts argmax Q)",
+    )
     args = parser.parse_args()
     configure_torch()
-    agent = muzero.load_agent(args.checkpoint)
-    name = agent.config.game.name
+    if args.dqn:
+        if args.act == "search":
+            raise SystemExit("--dqn has no search: use --act raw or q (both act argmax Q)")
+        agent = dqn = DQNScorer(args.checkpoint)
+        name, sticky = dqn.game.name, dqn.game.sticky_action_prob
+    else:
+        agent, dqn = muzero.load_agent(args.checkpoint), None
+        name, sticky = agent.config.game.name, agent.config.game.sticky_action_prob
     if not name.startswith("MinAtar/"):
         raise SystemExit(f"{args.checkpoint}: a {name} checkpoint; this probe needs MinAtar")
     import gymnasium
     import minatar.gym
 
     minatar.gym.register_envs()
-    env = gymnasium.make(name, sticky_action_prob=agent.config.game.sticky_action_prob)
+    env = gymnasium.make(name, sticky_action_prob=sticky)
     q_pairs: list[bool] = []
     returns, steps, choice_points, fatal_choices = [], 0, 0, 0
     for episode in range(args.episodes):
         observation, _ = env.reset(seed=args.seed + episode)
-        agent.reset()
+        if dqn is None:
+            agent.reset()
         done, episode_return = False, 0.0
         while not done:
             fatal = fatal_actions(env)
-            encoded = agent.encoder.encode(np.asarray(observation))
-            logits, q = one_step_q(agent, encoded)
+            if dqn is not None:
+                logits, q = dqn.scores(np.asarray(observation))
+            else:
+                encoded = agent.encoder.encode(np.asarray(observation))
+                logits, q = one_step_q(agent, encoded)
             if args.act == "search":
                 # From the encoded frame: agent.analyse would encode (push) the frame again.
                 legal = np.ones((1, agent.num_actions), bool)
                 action = agent.analyse_batch(encoded[None], legal)[0].action
             else:
                 action = int(np.argmax(logits if args.act == "raw" else q))
-            agent.encoder.record_action(action)
+            if dqn is None:
+                agent.encoder.record_action(action)
             if fatal.any() and not fatal.all():
                 choice_points += 1
                 fatal_choices += int(fatal[action])

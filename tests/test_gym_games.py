@@ -158,3 +158,28 @@ def test_fatal_action_probe_finds_the_move_into_an_enemy():
     q = np.array([0.5, 0.2, 0.9, 0.1, 0.5, 0.5])
     # The fatal action's 0.2 against the safe 0.5, 0.9, 0.1, 0.5, 0.5.
     assert pair_wins(q, fatal) == [True, True, False, True, True]
+
+
+def test_probe_scores_a_saved_dqn_as_its_q(tmp_path):
+    """probe_fatal_actions.py --dqn: a network saved by bench_dqn_minatar.py --save is scored by
+    its own Q-values, for both acting and the fatal-move comparison."""
+    import sys
+    from pathlib import Path
+
+    import torch
+
+    sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
+    from bench_dqn_minatar import QNetwork, to_planes
+    from probe_fatal_actions import DQNScorer
+
+    torch.manual_seed(0)
+    net = QNetwork(4, 6)
+    torch.save({"game": "asterix", "state_dict": net.state_dict()}, tmp_path / "dqn.pt")
+    scorer = DQNScorer(str(tmp_path / "dqn.pt"))
+    assert scorer.game.name == "MinAtar/Asterix-v0" and scorer.game.sticky_action_prob == 0.1
+    observation = np.random.default_rng(0).random((10, 10, 4)) < 0.2  # MinAtar's [H, W, C]
+    logits, q = scorer.scores(observation)
+    with torch.no_grad():
+        want = net(torch.from_numpy(to_planes(observation)).float()[None])[0].numpy()
+    np.testing.assert_allclose(q, want, rtol=1e-6)
+    np.testing.assert_array_equal(logits, q)
