@@ -90,3 +90,20 @@ def machine_info(cpuinfo: str | None = None) -> dict[str, object]:
 def print_result(result: dict) -> None:
     """Print a benchmark's result as its last line of output: one JSON object, with `machine`."""
     print(json.dumps({**result, "machine": machine_info()}))
+
+
+def read_last_segments(run_dir: str | Path, segments: int) -> tuple[list, int]:
+    """(the game records, the number of files) of a run's last `segments` replay segment files;
+    each file's problems are printed as warnings, and a run without segments exits."""
+    from muzero.replay.store import read_games
+
+    paths = sorted(Path(run_dir, "replay").glob("*.mcap"))[-segments:]
+    if not paths:
+        raise SystemExit(f"{run_dir}: no segment files under replay/")
+    records = []
+    for path in paths:
+        result = read_games(str(path))
+        for problem in result.problems:
+            print(f"warning: {problem}")
+        records += result.games
+    return records, len(paths)

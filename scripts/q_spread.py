@@ -19,17 +19,16 @@ The last line of output is one JSON object.
 from __future__ import annotations
 
 import argparse
-import glob
 import os
 
 import numpy as np
 import torch
-from benchlib import print_result
+from benchlib import print_result, read_last_segments
 
 import muzero
+from muzero.checkpoint import CheckpointError
 from muzero.networks import MuZeroNetwork
 from muzero.replay.records import GameRecord
-from muzero.replay.store import read_games
 from muzero.runtime import configure_torch
 
 
@@ -109,21 +108,16 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     configure_torch()
-    agent = muzero.load_agent(os.path.join(args.run_dir, "checkpoints"))
+    try:
+        agent = muzero.load_agent(os.path.join(args.run_dir, "checkpoints"))
+    except CheckpointError as error:
+        raise SystemExit(str(error)) from None
     if agent.config.game.stack_frames > 1:
         raise SystemExit(
             f"{args.run_dir}: game.stack_frames = {agent.config.game.stack_frames}; this probe "
             "reads single stored frames"
         )
-    paths = sorted(glob.glob(os.path.join(args.run_dir, "replay", "*.mcap")))[-args.segments :]
-    if not paths:
-        raise SystemExit(f"{args.run_dir}: no segment files under replay/")
-    records: list[GameRecord] = []
-    for path in paths:
-        result = read_games(path)
-        for problem in result.problems:
-            print(f"warning: {problem}")
-        records += result.games
+    records, num_files = read_last_segments(args.run_dir, args.segments)
     rng = np.random.default_rng(args.seed)
     observation, target, legal = sample_positions(records, args.positions, rng)
     logits, q = one_step_q(agent.network, observation, agent.config.game.discount)
@@ -134,7 +128,7 @@ def main() -> None:
         f"{stats['spread_p90']:.3f}; entropy of f's policy {stats['prior_entropy']:.3f}, of the "
         f"targets {stats['target_entropy']:.3f} (uniform {stats['max_entropy']:.3f})"
     )
-    print_result({"run_dir": args.run_dir, "step": agent.step, "segments": len(paths), **stats})
+    print_result({"run_dir": args.run_dir, "step": agent.step, "segments": num_files, **stats})
 
 
 if __name__ == "__main__":

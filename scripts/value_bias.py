@@ -19,15 +19,12 @@ The last line of output is one JSON object.
 from __future__ import annotations
 
 import argparse
-import glob
 import math
-import os
 
 import numpy as np
-from benchlib import print_result
+from benchlib import print_result, read_last_segments
 
 from muzero.replay.records import GameRecord
-from muzero.replay.store import read_games
 from muzero.replay.viewer import realised_returns
 
 
@@ -57,15 +54,7 @@ def main() -> None:
     parser.add_argument("--segments", type=int, default=3, help="the last N segment files")
     parser.add_argument("--discount", type=float, default=0.99)
     args = parser.parse_args()
-    paths = sorted(glob.glob(os.path.join(args.run_dir, "replay", "*.mcap")))[-args.segments :]
-    if not paths:
-        raise SystemExit(f"{args.run_dir}: no finished segment files under replay/")
-    records: list[GameRecord] = []
-    for path in paths:
-        result = read_games(path)
-        for problem in result.problems:
-            print(f"warning: {problem}")
-        records += result.games
+    records, num_files = read_last_segments(args.run_dir, args.segments)
     stats = value_bias(records, args.discount)
     for name in ("search", "network"):
         print(
@@ -75,7 +64,7 @@ def main() -> None:
     print(f"return   mean {stats['return_mean']:.3f} over {stats['steps']} steps")
     # JSON has no NaN: a correlation that does not exist is null.
     clean = {k: None if isinstance(v, float) and math.isnan(v) else v for k, v in stats.items()}
-    print_result({"run_dir": args.run_dir, "segments": len(paths), **clean})
+    print_result({"run_dir": args.run_dir, "segments": num_files, **clean})
 
 
 if __name__ == "__main__":
