@@ -10,6 +10,7 @@ import importlib.metadata
 import json
 import os
 import platform
+import signal
 import subprocess
 import sys
 import tempfile
@@ -32,15 +33,36 @@ def train_for(
         command += ["--set", item]
     print("running:", " ".join(command), file=sys.stderr)
     start = time.time()
-    process = subprocess.Popen(command)
+    wait_or_stop(subprocess.Popen(command), run_dir, max_seconds)
+    return run_dir, start, time.time() - start
+
+
+def wait_or_stop(process: subprocess.Popen, run_dir: Path, max_seconds: float) -> None:
+    """Wait up to `max_seconds` for the training `process`, then stop it by the run's STOP file.
+
+    A SIGTERM or Ctrl-C of the benchmark stops the training the same way before exiting: a kill
+    of the benchmark's process alone (`pkill -f bench_minatar`) used to leave the learner and its
+    actors running.
+    """
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
     try:
-        process.wait(timeout=max_seconds)
-    except subprocess.TimeoutExpired:
+        try:
+            process.wait(timeout=max_seconds)
+        except subprocess.TimeoutExpired:
+            (run_dir / "STOP").touch()
+            process.wait(timeout=300)
+    except KeyboardInterrupt:
         (run_dir / "STOP").touch()
         process.wait(timeout=300)
+        raise SystemExit(f"interrupted: training stopped; the run is in {run_dir}") from None
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     if process.returncode not in (0, None):
         raise SystemExit(f"training exited with status {process.returncode}")
-    return run_dir, start, time.time() - start
 
 
 def checkpoints_with_times(run_dir: Path, start: float) -> list[tuple[float, Path]]:

@@ -1,11 +1,18 @@
-"""scripts/benchlib.py: the machine description every benchmark prints beside its figures."""
+"""scripts/benchlib.py: the machine description every benchmark prints beside its figures, and
+how a benchmark stops the training it runs."""
 
 import json
+import os
+import signal
+import subprocess
 import sys
+import threading
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
-from benchlib import machine_info, print_result  # noqa: E402
+from benchlib import machine_info, print_result, wait_or_stop  # noqa: E402
 
 X86 = """processor\t: 0
 vendor_id\t: AuthenticAMD
@@ -41,3 +48,39 @@ def test_print_result_is_one_json_line_with_the_machine(capsys):
     assert result["steps_per_s"] == 7.5
     assert set(result["machine"]) == {"cpu", "cores", "simd", "arch", "torch", "python"}
     assert result["machine"]["torch"] is not None  # the test environment has torch
+
+
+# A stand-in for `muzero train`: runs until the run directory's STOP file appears.
+_UNTIL_STOP = (
+    "import pathlib, sys, time\n"
+    "stop = pathlib.Path(sys.argv[1]) / 'STOP'\n"
+    "while not stop.exists():\n"
+    "    time.sleep(0.02)\n"
+)
+
+
+def test_training_is_stopped_by_its_stop_file_when_the_time_is_up(tmp_path):
+    process = subprocess.Popen([sys.executable, "-c", _UNTIL_STOP, str(tmp_path)])
+    wait_or_stop(process, tmp_path, max_seconds=0.2)
+    assert (tmp_path / "STOP").exists() and process.returncode == 0
+
+
+@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(), reason="signals")
+def test_a_killed_benchmark_stops_its_training_first(tmp_path):
+    before = signal.getsignal(signal.SIGTERM)
+    process = subprocess.Popen([sys.executable, "-c", _UNTIL_STOP, str(tmp_path)])
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGTERM))
+    timer.start()
+    try:
+        with pytest.raises(SystemExit, match="interrupted: training stopped"):
+            wait_or_stop(process, tmp_path, max_seconds=60)
+    finally:
+        timer.cancel()
+    assert process.returncode == 0  # it left by its STOP file, not orphaned
+    assert signal.getsignal(signal.SIGTERM) is before  # the handler was put back
+
+
+def test_training_that_fails_is_reported(tmp_path):
+    process = subprocess.Popen([sys.executable, "-c", "raise SystemExit(3)"])
+    with pytest.raises(SystemExit, match="status 3"):
+        wait_or_stop(process, tmp_path, max_seconds=30)
