@@ -30,6 +30,7 @@ import copy
 import numpy as np
 import torch
 from benchlib import print_result
+from q_spread import one_step_q as batched_one_step_q
 
 import muzero
 from muzero.runtime import configure_torch
@@ -37,14 +38,8 @@ from muzero.runtime import configure_torch
 
 def one_step_q(agent: muzero.Agent, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(f's policy logits [A], one-step Q [A]) at one encoded observation [*obs_shape]."""
-    network, num_actions = agent.network, agent.num_actions
-    with torch.inference_mode():
-        root = network.initial_inference(torch.as_tensor(observation[None]))
-        step = network.recurrent_inference(
-            root.hidden.expand(num_actions, *root.hidden.shape[1:]), torch.arange(num_actions)
-        )
-    q = step.reward + agent.config.game.discount * step.value
-    return root.policy_logits[0].numpy(), q.numpy()
+    logits, q = batched_one_step_q(agent.network, observation[None], agent.config.game.discount)
+    return logits[0], q[0]
 
 
 def fatal_actions(env) -> np.ndarray:

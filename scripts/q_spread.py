@@ -28,8 +28,10 @@ from benchlib import print_result, read_last_segments
 import muzero
 from muzero.checkpoint import CheckpointError
 from muzero.networks import MuZeroNetwork
+from muzero.replay.foxglove import policy_entropy
 from muzero.replay.records import GameRecord
 from muzero.runtime import configure_torch
+from muzero.search.tree import masked_log_softmax
 
 
 def one_step_q(
@@ -46,11 +48,6 @@ def one_step_q(
     return root.policy_logits.numpy(), q.numpy()
 
 
-def entropy(p: np.ndarray) -> np.ndarray:
-    """Entropy [N] in nats of distributions p [N, A]."""
-    return -(p * np.log(np.clip(p, 1e-12, None))).sum(-1)
-
-
 def q_spread(
     q: np.ndarray, logits: np.ndarray, target: np.ndarray, legal: np.ndarray
 ) -> dict[str, float]:
@@ -65,16 +62,14 @@ def q_spread(
     count = legal.sum(1)
     mean = np.where(legal, q, 0.0).sum(1) / count
     std = np.sqrt(np.where(legal, (q - mean[:, None]) ** 2, 0.0).sum(1) / count)
-    masked = np.where(legal, logits, -np.inf)
-    prior = np.exp(masked - masked.max(1, keepdims=True))
-    prior /= prior.sum(1, keepdims=True)
+    prior = np.exp(masked_log_softmax(logits, legal))
     best = np.where(legal, q, -np.inf).argmax(1)
     out = {"positions": int(q.shape[0])}
     for p in (10, 50, 90):
         out[f"spread_p{p}"] = float(np.percentile(spread, p))
         out[f"std_p{p}"] = float(np.percentile(std, p))
-    out["prior_entropy"] = float(entropy(prior).mean())
-    out["target_entropy"] = float(entropy(target).mean())
+    out["prior_entropy"] = float(policy_entropy(prior).mean())
+    out["target_entropy"] = float(policy_entropy(target).mean())
     out["max_entropy"] = float(np.log(count).mean())
     out["prior_argmax_is_best_q"] = float((prior.argmax(1) == best).mean())
     out["target_argmax_is_best_q"] = float((target.argmax(1) == best).mean())
@@ -89,9 +84,10 @@ def sample_positions(
     lengths = np.array([r.length for r in records])
     if lengths.sum() == 0:
         raise ValueError("the records hold no positions")
-    flat = rng.choice(lengths.sum(), size=min(positions, lengths.sum()), replace=False)
-    which = np.searchsorted(np.cumsum(lengths), flat, side="right")
-    step = flat - (np.cumsum(lengths) - lengths)[which]
+    ends = np.cumsum(lengths)
+    flat = rng.choice(ends[-1], size=min(positions, ends[-1]), replace=False)
+    which = np.searchsorted(ends, flat, side="right")
+    step = flat - (ends - lengths)[which]
     pick = list(zip(which, step, strict=True))
     return (
         np.stack([records[g].observations[t] for g, t in pick]),
