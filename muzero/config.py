@@ -71,6 +71,10 @@ class NetworkConfig:
     # plane per action tiled over the board (the paper's Atari); "auto", "board" where the game
     # has such planes. MLP backbones always concatenate the one-hot vector.
     action_encoding: Literal["auto", "board", "onehot"] = "auto"
+    # The last layer of g on MLP backbones: "shared", one layer for every action (the action
+    # enters only as an input); "per_action", one layer per action that the action selects, as
+    # the action selects DQN's output, so that each action's next state has its own weights.
+    dynamics_output: Literal["shared", "per_action"] = "shared"
     # atari backbone: planes of the first stride-2 stage (paper 128; later stages use
     # `channels`, paper 256) and residual blocks at 1/2, 1/4 and 1/8 resolution (paper 2, 3, 3).
     downsample_channels: int = field(default=128, metadata=_range(1))

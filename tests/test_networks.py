@@ -174,3 +174,29 @@ def test_build_network_takes_the_board_games_planes():
     network, _ = build_network(RunConfig(game=GameConfig(name="connect_four"), network=resnet))
     assert network.action_planes.shape == (7, 1, 6, 7)
     assert network.dyn_net[0].in_channels == 8 + 1
+
+
+@pytest.mark.parametrize("backbone, shape", [("mlp", (4,)), ("conv", (2, 5, 5))])
+def test_per_action_dynamics_output_uses_only_the_actions_weights(backbone, shape):
+    config = NetworkConfig(
+        backbone=backbone, hidden_size=8, channels=4, dynamics_output="per_action"
+    )
+    net = MuZeroNetwork(shape, 3, config).eval()
+    hidden = net.initial_inference(torch.randn(4, *shape)).hidden
+    actions = torch.tensor([0, 1, 2, 1])
+    before = net.recurrent_inference(hidden, actions).hidden
+    assert before.shape == hidden.shape
+    with torch.no_grad():  # rewrite action 2's rows of the output layer (rows 16..23)
+        net.dyn_out.weight[16:24] = torch.randn(8, net.dyn_out.in_features)
+        net.dyn_out.bias[16:24] = torch.randn(8)
+    after = net.recurrent_inference(hidden, actions).hidden
+    assert torch.equal(after[[0, 1, 3]], before[[0, 1, 3]])  # actions 0 and 1 are untouched
+    assert not torch.allclose(after[2], before[2])
+    shared = MuZeroNetwork(shape, 3, NetworkConfig(backbone=backbone, hidden_size=8, channels=4))
+    assert shared.dyn_out is None
+
+
+def test_per_action_dynamics_output_needs_an_mlp_dynamics():
+    config = NetworkConfig(channels=8, num_blocks=1, dynamics_output="per_action")
+    with pytest.raises(ValueError, match="dynamics_output.*'resnet'"):
+        MuZeroNetwork((2, 3, 3), 9, config)

@@ -170,6 +170,7 @@ class MuZeroNetwork(nn.Module):
                 f"got {observation_shape}"
             )
         self.backbone = backbone
+        self.dyn_out = None  # g's per-action output layer (network.dynamics_output)
         planes = self._action_planes(action_planes)
         # Not persistent either: the game draws them, so a checkpoint needs only the config.
         self.register_buffer("action_planes", planes, persistent=False)
@@ -222,7 +223,13 @@ class MuZeroNetwork(nn.Module):
         width = [c.hidden_size] * c.num_layers
         self.latent_shape: tuple[int, ...] = (c.hidden_size,)
         self.repr_net = _mlp([n_obs, *width, c.hidden_size])
-        self.dyn_net = _mlp([c.hidden_size + self.num_actions, *width, c.hidden_size])
+        if c.dynamics_output == "per_action":
+            # All A outputs in one matmul [B, W] @ [W, A * latent], then the action's slice:
+            # cheaper on a CPU than gathering B weight matrices.
+            self.dyn_net = _mlp([c.hidden_size + self.num_actions, *width], activate_last=True)
+            self.dyn_out = nn.Linear(width[-1], self.num_actions * c.hidden_size)
+        else:
+            self.dyn_net = _mlp([c.hidden_size + self.num_actions, *width, c.hidden_size])
         self.reward_net = _mlp([c.hidden_size, c.hidden_size, self.reward_head.size])
         self.policy_net = _mlp([c.hidden_size, *width, self.num_actions])
         self.value_net = _mlp([c.hidden_size, *width, self.value_head.size])
@@ -253,6 +260,11 @@ class MuZeroNetwork(nn.Module):
 
     def _build_resnet(self, c: NetworkConfig, latent_hw: tuple[int, int] | None = None) -> None:
         in_channels, height, width = self.observation_shape
+        if c.dynamics_output != "shared":
+            raise ValueError(
+                f"network.dynamics_output = {c.dynamics_output!r} needs an MLP dynamics "
+                f"(network.backbone 'mlp' or 'conv'), got {self.backbone!r}"
+            )
         if latent_hw is not None:
             height, width = latent_hw
         area = height * width
@@ -315,7 +327,11 @@ class MuZeroNetwork(nn.Module):
             else:
                 planes = one_hot[:, :, None, None].expand(-1, -1, *hidden.shape[2:])
                 x = torch.cat([hidden, planes], dim=1)
-        next_hidden = scale_hidden_state(self.dyn_net(x))
+        y = self.dyn_net(x)
+        if self.dyn_out is not None:
+            y = self.dyn_out(y).view(len(y), self.num_actions, -1)
+            y = y[torch.arange(len(y), device=y.device), action.long()]
+        next_hidden = scale_hidden_state(y)
         return next_hidden, self.reward_net(next_hidden)
 
     def prediction(self, hidden: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
