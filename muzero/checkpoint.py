@@ -42,8 +42,10 @@ def save_checkpoint(
     observation_shape: tuple[int, ...],
     num_actions: int,
     update_latest: bool = True,
+    target: dict | None = None,
 ) -> Path:
-    """Write `checkpoint-<step>.pt` atomically and (by default) point `latest` at it."""
+    """Write `checkpoint-<step>.pt` atomically and (by default) point `latest` at it; `target`
+    is the learner's theta^- (`Learner.target_state`), where it has one."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / f"checkpoint-{step:08d}.pt"
@@ -57,6 +59,8 @@ def save_checkpoint(
         "model": network.state_dict(),
         "optimizer": optimizer.state_dict() if optimizer is not None else None,
     }
+    if target is not None:
+        payload["target"] = target
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
     torch.save(payload, tmp)
     os.replace(tmp, path)

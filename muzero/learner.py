@@ -289,6 +289,18 @@ class Learner:
             self._target_step = self.step
         return self.target_network
 
+    def target_state(self) -> dict | None:
+        """theta^- and the step of its last refresh, for a checkpoint; None before it exists."""
+        if self.target_network is None:
+            return None
+        return {"model": self.target_network.state_dict(), "step": self._target_step}
+
+    def load_target_state(self, state: dict) -> None:
+        """Restore theta^- as `target_state` saved it, so a resumed run keeps its refresh cycle."""
+        self.target_network = copy.deepcopy(self.network)
+        self.target_network.load_state_dict(state["model"])
+        self._target_step = int(state["step"])
+
     def train_step(self, batch: Batch) -> dict[str, float]:
         """One gradient step on `batch`; returns the losses and the learning rate used.
 

@@ -282,6 +282,8 @@ class TrainingSession:
             elif payload.get("optimizer"):
                 self.learner.optimizer.load_state_dict(payload["optimizer"])
             self.learner.step = int(payload["step"])
+            if payload.get("target"):
+                self.learner.load_target_state(payload["target"])
         records, warnings = load_directory(self.paths.replay)
         for w in warnings:
             print(f"warning: {w}", file=sys.stderr)
@@ -304,6 +306,7 @@ class TrainingSession:
             self.config,
             self.probe.observation_shape,
             self.probe.num_actions,
+            target=self.learner.target_state(),
         )
 
     def add_games(self, records) -> None:

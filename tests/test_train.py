@@ -91,6 +91,24 @@ def test_resume_continues_step_count_optimizer_and_replay(tmp_path):
     assert payload["step"] == 80 and payload["optimizer"]["state"]
 
 
+def test_resume_keeps_the_target_network_and_its_refresh_cycle(tmp_path):
+    run_dir = tmp_path / "run"
+    target = ["replay.value_bootstrap=target", "training.target_update_interval=25"]
+    first = run_training(small_config("training.training_steps=40", *target), run_dir, sync=True)
+    saved = load_checkpoint(latest_checkpoint(run_dir / "checkpoints"))["target"]
+    assert saved["step"] == 25  # made at step 0, refreshed at 25
+    for name, tensor in first.learner.target_network.state_dict().items():
+        assert torch.equal(saved["model"][name], tensor)
+    resumed = run_training(
+        None, sync=True, resume=run_dir, overrides=["training.training_steps=60"]
+    )
+    # Refreshed at 50, 25 steps after the saved refresh; a fresh theta^- at 40 would say 40.
+    assert resumed.learner.target_state()["step"] == 50
+    plain = run_training(small_config("training.training_steps=20"), tmp_path / "plain", sync=True)
+    assert plain.learner.target_state() is None
+    assert "target" not in load_checkpoint(latest_checkpoint(tmp_path / "plain" / "checkpoints"))
+
+
 @pytest.mark.parametrize(("before", "after"), [("adam", "adamw"), ("sgd", "adam")])
 def test_resume_with_another_optimizer_restarts_it_and_warns(tmp_path, capsys, before, after):
     run_dir = tmp_path / "run"
