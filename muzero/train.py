@@ -282,7 +282,7 @@ class TrainingSession:
             elif payload.get("optimizer"):
                 self.learner.optimizer.load_state_dict(payload["optimizer"])
             self.learner.step = int(payload["step"])
-            if payload.get("target"):
+            if payload.get("target") and self.config.replay.value_bootstrap == "target":
                 self.learner.load_target_state(payload["target"])
         records, warnings = load_directory(self.paths.replay)
         for w in warnings:
