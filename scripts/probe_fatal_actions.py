@@ -30,16 +30,10 @@ import copy
 import numpy as np
 import torch
 from benchlib import print_result
-from q_spread import one_step_q as batched_one_step_q
+from q_spread import one_step_q
 
 import muzero
 from muzero.runtime import configure_torch
-
-
-def one_step_q(agent: muzero.Agent, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(f's policy logits [A], one-step Q [A]) at one encoded observation [*obs_shape]."""
-    logits, q = batched_one_step_q(agent.network, observation[None], agent.config.game.discount)
-    return logits[0], q[0]
 
 
 def fatal_actions(env) -> np.ndarray:
@@ -56,9 +50,36 @@ def pair_wins(scores: np.ndarray, fatal: np.ndarray) -> list[bool]:
     return list((scores[fatal][:, None] < scores[~fatal][None, :]).ravel())
 
 
+class ModelScorer:
+    """A MuZero checkpoint: f's policy logits [A] and the one-step Q [A] of g and f at each frame,
+    which it encodes once (with the frame history the agent keeps)."""
+
+    def __init__(self, path: str):
+        self.agent = muzero.load_agent(path)
+        self.game, self.step = self.agent.config.game, self.agent.step
+        self._encoded: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self.agent.reset()
+
+    def scores(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self._encoded = self.agent.encoder.encode(observation)
+        logits, q = one_step_q(self.agent.network, self._encoded[None], self.game.discount)
+        return logits[0], q[0]
+
+    def search_action(self) -> int:
+        """The search's move at the frame last scored."""
+        # From the encoded frame: agent.analyse would encode (push) the frame again.
+        legal = np.ones((1, self.agent.num_actions), bool)
+        return self.agent.analyse_batch(self._encoded[None], legal)[0].action
+
+    def record_action(self, action: int) -> None:
+        self.agent.encoder.record_action(action)
+
+
 class DQNScorer:
     """A Q-network saved by `bench_dqn_minatar.py --save`, scored like the model: its Q [A]
-    stands for both the policy logits and the one-step Q."""
+    stands for both the policy logits and the one-step Q. It keeps no history and has no search."""
 
     def __init__(self, path: str):
         from bench_dqn_minatar import QNetwork, game_config, to_planes
@@ -71,10 +92,16 @@ class DQNScorer:
         self.to_planes = to_planes
         self.step = None
 
+    def reset(self) -> None:
+        pass
+
     def scores(self, observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         with torch.inference_mode():
             q = self.net(torch.from_numpy(self.to_planes(observation)).float()[None])[0].numpy()
         return q, q
+
+    def record_action(self, action: int) -> None:
+        pass
 
 
 def main() -> None:
@@ -91,43 +118,31 @@ def main() -> None:
     )
     args = parser.parse_args()
     configure_torch()
-    if args.dqn:
-        if args.act == "search":
-            raise SystemExit("--dqn has no search: use --act raw or q (both act argmax Q)")
-        agent = dqn = DQNScorer(args.checkpoint)
-        name, sticky = dqn.game.name, dqn.game.sticky_action_prob
-    else:
-        agent, dqn = muzero.load_agent(args.checkpoint), None
-        name, sticky = agent.config.game.name, agent.config.game.sticky_action_prob
+    if args.dqn and args.act == "search":
+        raise SystemExit("--dqn has no search: use --act raw or q (both act argmax Q)")
+    scorer = DQNScorer(args.checkpoint) if args.dqn else ModelScorer(args.checkpoint)
+    name = scorer.game.name
     if not name.startswith("MinAtar/"):
         raise SystemExit(f"{args.checkpoint}: a {name} checkpoint; this probe needs MinAtar")
     import gymnasium
     import minatar.gym
 
     minatar.gym.register_envs()
-    env = gymnasium.make(name, sticky_action_prob=sticky)
+    env = gymnasium.make(name, sticky_action_prob=scorer.game.sticky_action_prob)
     q_pairs: list[bool] = []
     returns, steps, choice_points, fatal_choices = [], 0, 0, 0
     for episode in range(args.episodes):
         observation, _ = env.reset(seed=args.seed + episode)
-        if dqn is None:
-            agent.reset()
+        scorer.reset()
         done, episode_return = False, 0.0
         while not done:
             fatal = fatal_actions(env)
-            if dqn is not None:
-                logits, q = dqn.scores(np.asarray(observation))
-            else:
-                encoded = agent.encoder.encode(np.asarray(observation))
-                logits, q = one_step_q(agent, encoded)
+            logits, q = scorer.scores(np.asarray(observation))
             if args.act == "search":
-                # From the encoded frame: agent.analyse would encode (push) the frame again.
-                legal = np.ones((1, agent.num_actions), bool)
-                action = agent.analyse_batch(encoded[None], legal)[0].action
+                action = scorer.search_action()
             else:
                 action = int(np.argmax(logits if args.act == "raw" else q))
-            if dqn is None:
-                agent.encoder.record_action(action)
+            scorer.record_action(action)
             if fatal.any() and not fatal.all():
                 choice_points += 1
                 fatal_choices += int(fatal[action])
@@ -140,7 +155,7 @@ def main() -> None:
         print(f"episode {episode}: return {episode_return:g}, {steps} steps so far", flush=True)
     result = {
         "checkpoint": args.checkpoint,
-        "step": agent.step,
+        "step": scorer.step,
         "act": args.act,
         "episodes": args.episodes,
         "mean_return": float(np.mean(returns)),
