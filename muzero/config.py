@@ -174,6 +174,14 @@ class ReplayConfig:
     # Apply a random symmetry of the board (as the game declares them) to each sample: AlphaGo
     # Zero's augmentation, not in the MuZero paper. Games without symmetries ignore it.
     augment_symmetries: bool = False
+    # Which absorbing states past the end of a terminated game get value and reward losses
+    # (FIDELITY 4.8). "first": only the state the game's last real action leads to, as the
+    # pseudocode, whose truncated action list unrolls no further. "all": every unrolled step
+    # past the end, reached by uniform random actions (muzero-general), which also teaches the
+    # search what lies past a terminal node. But for an action self-play seldom plays, these
+    # random steps are nearly all of g's examples, so its Q sinks to the absorbing 0 and the
+    # search stops trying it (Asterix's waiting moves: README, Benchmarks).
+    absorbing_targets: Literal["first", "all"] = "all"
 
 
 @dataclass(frozen=True)

@@ -25,19 +25,26 @@ def make_game(length: int, num_actions: int = 3, offset: float = 0.0, terminated
 
 
 def make_buffer(
-    capacity=1000, td_steps=1, prioritized=False, two_player=False, value_bootstrap="search"
+    capacity=1000,
+    td_steps=1,
+    prioritized=False,
+    two_player=False,
+    value_bootstrap="search",
+    absorbing_targets="first",
 ):
     config = ReplayConfig(
         capacity=capacity,
         td_steps=td_steps,
         prioritized=prioritized,
         value_bootstrap=value_bootstrap,
+        absorbing_targets=absorbing_targets,
     )
     return ReplayBuffer(config, (1,), np.float32, 3, discount=1.0, two_player=two_player)
 
 
-def test_window_with_absorbing_states():
-    buffer = make_buffer(td_steps=1)
+@pytest.mark.parametrize("absorbing_targets", ["first", "all"])
+def test_window_with_absorbing_states(absorbing_targets):
+    buffer = make_buffer(td_steps=1, absorbing_targets=absorbing_targets)
     buffer.add(make_game(4))
     rng = np.random.default_rng(0)
     batch = buffer.sample(64, 3, rng)
@@ -46,7 +53,12 @@ def test_window_with_absorbing_states():
         for k in range(4):
             inside = t + k < 4
             assert batch.policy_mask[i, k] == inside
-            assert batch.value_mask[i, k] == 1  # a terminated game: absorbing value 0 is a target
+            # A terminated game: the absorbing value 0 is a target at index 4, the state the
+            # last real action leads to, and with "all" at every index past it too.
+            trained = t + k <= 4 or absorbing_targets == "all"
+            assert batch.value_mask[i, k] == trained
+            if k >= 1:
+                assert batch.reward_mask[i, k] == trained
             # td_steps=1 and zero root values: z_t = u_{t+1} = rewards[t] = t + 1.
             assert batch.target_value[i, k] == (t + k + 1 if inside else 0)
             if k >= 1:
@@ -206,3 +218,37 @@ def test_bootstrap_observations_close_to_the_stored_targets(terminated):
     assert (batch.value_reward_sum[~real] == 0).all()
     assert (batch.bootstrap_discount[~real] == 0).all()
     assert buffer.sample(4, 3, np.random.default_rng(0)).bootstrap_observation is None
+
+
+@pytest.mark.parametrize("absorbing_targets", ["first", "all"])
+def test_actions_past_the_first_absorbing_state_train_nothing_unless_all(absorbing_targets):
+    """With "first", the random actions that fill the unroll past a game's end get no loss, so
+    g learns nothing from them; with "all" they are trained towards value and reward 0."""
+    import dataclasses
+
+    import torch
+
+    from muzero.config import NetworkConfig, TrainingConfig
+    from muzero.learner import unrolled_loss
+    from muzero.networks import MuZeroNetwork
+
+    buffer = make_buffer(td_steps=1, absorbing_targets=absorbing_targets)
+    buffer.add(make_game(4))
+    batch = buffer.sample(32, 3, np.random.default_rng(0))
+    t = batch.observation[:, 0].astype(int)
+    # Action index j leads to state t + j + 1; from t + j + 1 > 4 on it is past the first
+    # absorbing state, 4.
+    past = t[:, None] + np.arange(3)[None, :] + 1 > 4
+    assert past.any()
+    torch.manual_seed(0)
+    network = MuZeroNetwork((1,), 3, NetworkConfig(backbone="mlp", hidden_size=16))
+    config = TrainingConfig(num_unroll_steps=3)
+    changed = dataclasses.replace(
+        batch, actions=np.where(past, (batch.actions + 1) % 3, batch.actions)
+    )
+    before = float(unrolled_loss(network, batch, config).total.detach())
+    after = float(unrolled_loss(network, changed, config).total.detach())
+    if absorbing_targets == "first":
+        assert after == pytest.approx(before, abs=1e-7)
+    else:
+        assert abs(after - before) > 1e-6

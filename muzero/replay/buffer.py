@@ -32,7 +32,9 @@ class Batch:
     target_value: np.ndarray  # [B, K+1] float32 z_{t+k}
     target_reward: np.ndarray  # [B, K+1] float32 u_{t+k} (index 0 unused: no reward loss at k=0)
     target_policy: np.ndarray  # [B, K+1, A] float32
-    value_mask: np.ndarray  # [B, K+1] float32: 0 past the cut of a truncated game
+    # [B, K+1] float32: 0 past the cut of a truncated game, and past the first absorbing state
+    # of a terminated one unless replay.absorbing_targets = "all"
+    value_mask: np.ndarray
     policy_mask: np.ndarray  # [B, K+1] float32: 0 at absorbing states past the end
     weight: np.ndarray  # [B] float32 importance-sampling weights (1 when uniform)
     index: np.ndarray  # [B] int64 flat position indices, for priority updates
@@ -267,9 +269,14 @@ class ReplayBuffer:
         last = len(self) - 1
         pos = np.minimum(index[:, None] + k[None, :], last)  # [B, K+1]
         terminated = self._terminated.view[index][:, None]
+        # Absorbing states past a terminated game's end that get value and reward losses.
+        if self.config.absorbing_targets == "first":
+            absorbing = terminated & (k[None, :] == steps_left)
+        else:
+            absorbing = terminated & ~inside
 
         value = np.where(inside, self._value.view[pos], 0.0).astype(np.float32)
-        value_mask = (inside | terminated).astype(np.float32)
+        value_mask = (inside | absorbing).astype(np.float32)
         policy = np.where(inside[..., None], self._policy.view[pos], 0.0).astype(np.float32)
         # u_{t+k} = rewards[t+k-1]: real while t+k-1 is inside the game (k >= 1).
         prev = np.clip(index[:, None] + k[None, :] - 1, 0, last)
@@ -310,7 +317,7 @@ class ReplayBuffer:
             policy_mask=inside.astype(np.float32),
             weight=weight,
             index=index.astype(np.int64),
-            reward_mask=(reward_inside | terminated).astype(np.float32),
+            reward_mask=(reward_inside | absorbing).astype(np.float32),
             next_observation=next_observation,
             **bootstrap,
         )
