@@ -8,7 +8,10 @@ Q(s, a) = r + discount * v(g(s, a)) of every fatal action with every safe one. R
 
 - `q_auc`: the fraction of (fatal, safe) pairs where the fatal action's Q is lower (0.5 = the
   model cannot tell them apart; 1 = it always can);
-- `fatal_choices`: how often the acting policy took a fatal action where a safe one existed.
+- `fatal_choices`: how often the acting policy took a fatal action where a safe one existed;
+- `fatal_rate_by_action` and `q_mean_by_action` [A]: over those choice points, how often each
+  action is fatal and its mean Q (an action that is seldom fatal yet has the lowest Q is one the
+  model has not learned, such as a move self-play has stopped playing).
 
 MinAtar's spawns happen inside a step, so a copy of the game with its random state replays the
 same spawn: "fatal" is exact for the state the agent was in, including hazards it could not see
@@ -104,6 +107,17 @@ class DQNScorer:
         pass
 
 
+def by_action(fatal: list[np.ndarray], q: list[np.ndarray]) -> dict[str, list[float] | None]:
+    """Each action's fatal rate and mean Q [A] over the choice points' fatal masks and Q
+    (lists of [A]); None for both without choice points."""
+    if not fatal:
+        return {"fatal_rate_by_action": None, "q_mean_by_action": None}
+    return {
+        "fatal_rate_by_action": [round(float(x), 4) for x in np.mean(fatal, axis=0)],
+        "q_mean_by_action": [round(float(x), 4) for x in np.mean(q, axis=0)],
+    }
+
+
 def main() -> None:
     """Parse arguments, play the episodes and print the probe's figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -130,6 +144,8 @@ def main() -> None:
     minatar.gym.register_envs()
     env = gymnasium.make(name, sticky_action_prob=scorer.game.sticky_action_prob)
     q_pairs: list[bool] = []
+    point_fatal: list[np.ndarray] = []  # [A] per choice point
+    point_q: list[np.ndarray] = []
     returns, steps, choice_points, fatal_choices = [], 0, 0, 0
     for episode in range(args.episodes):
         observation, _ = env.reset(seed=args.seed + episode)
@@ -147,6 +163,8 @@ def main() -> None:
                 choice_points += 1
                 fatal_choices += int(fatal[action])
                 q_pairs += pair_wins(q, fatal)
+                point_fatal.append(fatal)
+                point_q.append(np.asarray(q, np.float64))
             observation, reward, terminated, truncated, _ = env.step(action)
             episode_return += float(reward)
             steps += 1
@@ -164,6 +182,7 @@ def main() -> None:
         "fatal_choices": fatal_choices,
         "pairs": len(q_pairs),
         "q_auc": float(np.mean(q_pairs)) if q_pairs else None,
+        **by_action(point_fatal, point_q),
     }
     print_result(result)
 

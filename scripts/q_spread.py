@@ -76,6 +76,23 @@ def q_spread(
     return out
 
 
+def per_action(q: np.ndarray, target: np.ndarray, legal: np.ndarray) -> dict[str, list[float]]:
+    """Each action's mean one-step Q [A] over the positions where it is legal, and its mean
+    share [A] of the stored policy targets.
+
+    An action the targets have starved (share near 0) whose mean Q sits far from the others' is
+    one g hardly sees played: its Q comes from whatever else trains g on that action (with
+    `replay.absorbing_targets = "all"`, the random actions past episode ends: value 0)."""
+    count = legal.sum(0)
+    q_mean = np.where(legal, q, 0.0).sum(0) / np.maximum(count, 1)
+    return {
+        "q_mean_by_action": [
+            float(x) if n else float("nan") for x, n in zip(q_mean, count, strict=True)
+        ],
+        "target_share_by_action": [float(x) for x in target.mean(0)],
+    }
+
+
 def sample_positions(
     records: list[GameRecord], positions: int, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -117,13 +134,17 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     observation, target, legal = sample_positions(records, args.positions, rng)
     logits, q = one_step_q(agent.network, observation, agent.config.game.discount)
-    stats = q_spread(q, logits, target, legal)
+    stats = {**q_spread(q, logits, target, legal), **per_action(q, target, legal)}
     print(
         f"checkpoint step {agent.step}, {stats['positions']} positions: Q spread (max - min) "
         f"p10/p50/p90 {stats['spread_p10']:.3f} / {stats['spread_p50']:.3f} / "
         f"{stats['spread_p90']:.3f}; entropy of f's policy {stats['prior_entropy']:.3f}, of the "
         f"targets {stats['target_entropy']:.3f} (uniform {stats['max_entropy']:.3f})"
     )
+    for a, (mean, share) in enumerate(
+        zip(stats["q_mean_by_action"], stats["target_share_by_action"], strict=True)
+    ):
+        print(f"  action {a}: mean Q {mean:.3f}, share of the targets {share:.3f}")
     print_result({"run_dir": args.run_dir, "step": agent.step, "segments": num_files, **stats})
 
 

@@ -160,6 +160,22 @@ def test_fatal_action_probe_finds_the_move_into_an_enemy():
     assert pair_wins(q, fatal) == [True, True, False, True, True]
 
 
+def test_fatal_action_probe_by_action_golden_values():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
+    from probe_fatal_actions import by_action
+
+    fatal = [np.array([True, False, False]), np.array([True, True, False])]
+    q = [np.array([0.0, 1.0, 2.0]), np.array([1.0, 0.0, 4.0])]
+    assert by_action(fatal, q) == {
+        "fatal_rate_by_action": [1.0, 0.5, 0.0],
+        "q_mean_by_action": [0.5, 0.5, 3.0],
+    }
+    assert by_action([], []) == {"fatal_rate_by_action": None, "q_mean_by_action": None}
+
+
 def test_probe_scores_a_saved_dqn_as_its_q(tmp_path):
     """probe_fatal_actions.py --dqn: a network saved by bench_dqn_minatar.py --save is scored by
     its own Q-values, for both acting and the fatal-move comparison."""

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
-from q_spread import one_step_q, q_spread, sample_positions  # noqa: E402
+from q_spread import one_step_q, per_action, q_spread, sample_positions  # noqa: E402
 
 from muzero.config import NetworkConfig  # noqa: E402
 from muzero.networks import MuZeroNetwork  # noqa: E402
@@ -36,6 +36,18 @@ def test_golden_spread_entropies_and_agreement():
     # Best by Q: action 2, then 0 (ties go to the first). Prior argmax 0 twice; targets 2, 0.
     assert stats["prior_argmax_is_best_q"] == 0.5
     assert stats["target_argmax_is_best_q"] == 1.0
+
+
+def test_golden_per_action_means_skip_illegal_actions():
+    q = np.array([[0.0, 1.0, 3.0], [2.0, 2.0, 5.0]])
+    legal = np.array([[True, True, True], [True, True, False]])
+    target = np.array([[0.0, 0.0, 1.0], [0.5, 0.5, 0.0]])
+    stats = per_action(q, target, legal)
+    # Action 2 is legal only in the first position: its mean is 3, not (3 + 5) / 2.
+    assert stats["q_mean_by_action"] == [1.0, 1.5, 3.0]
+    assert stats["target_share_by_action"] == [0.25, 0.25, 0.5]
+    never = per_action(q, target, np.array([[True, True, False], [True, True, False]]))
+    assert math.isnan(never["q_mean_by_action"][2])
 
 
 def test_a_position_without_legal_actions_is_an_error():
