@@ -76,9 +76,9 @@ def q_spread(
     return out
 
 
-def per_action(q: np.ndarray, target: np.ndarray, legal: np.ndarray) -> dict[str, list[float]]:
-    """Each action's mean one-step Q [A] over the positions where it is legal, and its mean
-    share [A] of the stored policy targets.
+def per_action(q: np.ndarray, target: np.ndarray, legal: np.ndarray) -> dict[str, list]:
+    """Each action's mean one-step Q [A] over the positions where it is legal (None where it
+    never is), and its mean share [A] of the stored policy targets.
 
     An action the targets have starved (share near 0) whose mean Q sits far from the others' is
     one g hardly sees played: its Q comes from whatever else trains g on that action (with
@@ -86,9 +86,7 @@ def per_action(q: np.ndarray, target: np.ndarray, legal: np.ndarray) -> dict[str
     count = legal.sum(0)
     q_mean = np.where(legal, q, 0.0).sum(0) / np.maximum(count, 1)
     return {
-        "q_mean_by_action": [
-            float(x) if n else float("nan") for x, n in zip(q_mean, count, strict=True)
-        ],
+        "q_mean_by_action": [float(x) if n else None for x, n in zip(q_mean, count, strict=True)],
         "target_share_by_action": [float(x) for x in target.mean(0)],
     }
 
@@ -144,7 +142,8 @@ def main() -> None:
     for a, (mean, share) in enumerate(
         zip(stats["q_mean_by_action"], stats["target_share_by_action"], strict=True)
     ):
-        print(f"  action {a}: mean Q {mean:.3f}, share of the targets {share:.3f}")
+        shown = "-" if mean is None else f"{mean:.3f}"
+        print(f"  action {a}: mean Q {shown}, share of the targets {share:.3f}")
     print_result({"run_dir": args.run_dir, "step": agent.step, "segments": num_files, **stats})
 
 

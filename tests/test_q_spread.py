@@ -47,7 +47,7 @@ def test_golden_per_action_means_skip_illegal_actions():
     assert stats["q_mean_by_action"] == [1.0, 1.5, 3.0]
     assert stats["target_share_by_action"] == [0.25, 0.25, 0.5]
     never = per_action(q, target, np.array([[True, True, False], [True, True, False]]))
-    assert math.isnan(never["q_mean_by_action"][2])
+    assert never["q_mean_by_action"][2] is None  # JSON null: never legal
 
 
 def test_a_position_without_legal_actions_is_an_error():
