@@ -30,7 +30,7 @@ def make_buffer(
     prioritized=False,
     two_player=False,
     value_bootstrap="search",
-    absorbing_targets="first",
+    absorbing_targets="all",
 ):
     config = ReplayConfig(
         capacity=capacity,
