@@ -146,7 +146,7 @@ def main() -> None:
     q_pairs: list[bool] = []
     point_fatal: list[np.ndarray] = []  # [A] per choice point
     point_q: list[np.ndarray] = []
-    returns, steps, choice_points, fatal_choices = [], 0, 0, 0
+    returns, steps, fatal_choices = [], 0, 0
     for episode in range(args.episodes):
         observation, _ = env.reset(seed=args.seed + episode)
         scorer.reset()
@@ -160,7 +160,6 @@ def main() -> None:
                 action = int(np.argmax(logits if args.act == "raw" else q))
             scorer.record_action(action)
             if fatal.any() and not fatal.all():
-                choice_points += 1
                 fatal_choices += int(fatal[action])
                 q_pairs += pair_wins(q, fatal)
                 point_fatal.append(fatal)
@@ -178,7 +177,7 @@ def main() -> None:
         "episodes": args.episodes,
         "mean_return": float(np.mean(returns)),
         "steps": steps,
-        "choice_points": choice_points,
+        "choice_points": len(point_fatal),
         "fatal_choices": fatal_choices,
         "pairs": len(q_pairs),
         "q_auc": float(np.mean(q_pairs)) if q_pairs else None,
