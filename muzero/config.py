@@ -142,6 +142,11 @@ class SelfPlayConfig:
     # statistics are still recorded as the policy target, and n-step value targets stop at a
     # random move that differs from the search's: replay.targets.n_step_values).
     random_move_probability: float = field(default=0.0, metadata=_range(0.0, 1.0))
+    # Store each policy target mixed with the uniform distribution over the legal actions with
+    # this weight (label smoothing): a floor of weight / |legal| under every legal action. The
+    # prior learns the floor, so the search keeps trying an action that its sharpened targets
+    # (Gumbel's sigma stretches any Q spread to ~5 logits) would otherwise starve. 0: off.
+    policy_target_smoothing: float = field(default=0.0, metadata=_range(0.0, 1.0))
     checkpoint_poll_seconds: float = field(default=1.0, metadata=_range(0.0))
     games_per_segment: int = field(default=2000, metadata=_range(1))
     # What each game adds to the store for viewing only (the learner reads /arrays): the

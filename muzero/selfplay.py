@@ -49,6 +49,14 @@ def explore(
     return out
 
 
+def smooth_policy_target(policy: np.ndarray, legal: np.ndarray, weight: float) -> np.ndarray:
+    """(1 - weight) * policy [B, A] + weight * uniform over the legal actions [B, A] bool."""
+    if weight <= 0:
+        return policy
+    uniform = legal / np.maximum(legal.sum(1, keepdims=True), 1)
+    return ((1.0 - weight) * policy + weight * uniform).astype(policy.dtype)
+
+
 class SelfPlayActor:
     """Plays B games at once with the search; `play_move` returns the games that just finished.
 
@@ -141,7 +149,9 @@ class SelfPlayActor:
         self._legal[rows, t] = legal
         self._value[rows, t] = result.root_value
         self._network_value[rows, t] = result.network_value
-        self._policy[rows, t] = result.policy_target
+        self._policy[rows, t] = smooth_policy_target(
+            result.policy_target, legal, self.config.selfplay.policy_target_smoothing
+        )
         self._explored[rows, t] = action != result.action
         self._return += reward
         self._move += 1

@@ -1,11 +1,11 @@
-"""Self-play exploration: random legal moves in place of the search's."""
+"""Self-play exploration: random legal moves in place of the search's, smoothed policy targets."""
 
 import numpy as np
 
 from muzero.config import load_config
 from muzero.environment import build_network, make_game
 from muzero.inference import NetworkSearch
-from muzero.selfplay import SelfPlayActor, explore
+from muzero.selfplay import SelfPlayActor, explore, smooth_policy_target
 
 
 def test_explore_off_keeps_the_search_actions():
@@ -78,3 +78,37 @@ def test_actor_records_the_network_value_of_each_root():
         np.testing.assert_allclose(record.network_values, root.value, rtol=1e-5, atol=1e-6)
     # The search's mean differs from f's value once simulations back up other values.
     assert any(not np.allclose(r.network_values, r.root_values) for r in records)
+
+
+def test_smooth_policy_target_golden_values():
+    policy = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.5, 0.0, 0.5]], np.float32)
+    legal = np.array([[True, True, False, True], [False, True, True, True]])
+    out = smooth_policy_target(policy, legal, 0.3)
+    # Row 0: 0.7 * 1 + 0.3 / 3 on action 0; the illegal action 2 stays at 0.
+    np.testing.assert_allclose(out, [[0.8, 0.1, 0.0, 0.1], [0.0, 0.45, 0.1, 0.45]], rtol=1e-6)
+    assert out.dtype == np.float32
+    assert smooth_policy_target(policy, legal, 0.0) is policy
+
+
+def test_actor_stores_the_smoothed_target_with_its_floor():
+    config = load_config(
+        "configs/tictactoe.toml",
+        [
+            "selfplay.games_per_actor=4",
+            "search.num_simulations=2",
+            "selfplay.policy_target_smoothing=0.5",
+        ],
+    )
+    network, _ = build_network(config)
+    search = NetworkSearch(network, config.search, 1.0, two_player=True)
+    actor = SelfPlayActor(make_game(config, 4, seed=0), search, config, np.random.default_rng(0))
+    for record in actor.play_games(4):
+        legal = record.legal_masks
+        floor = 0.5 / legal.sum(1, keepdims=True)
+        policy = record.policy_targets
+        assert (policy[~legal] == 0).all()
+        assert (np.where(legal, policy, 1.0) >= np.broadcast_to(floor, legal.shape) - 1e-6).all()
+        np.testing.assert_allclose(policy.sum(1), 1.0, rtol=1e-5)
+        # Two simulations visit at most two actions: the unvisited legal ones sit at the floor.
+        at_floor = legal & np.isclose(policy, np.broadcast_to(floor, legal.shape))
+        assert at_floor.sum(1).min() >= 1
