@@ -109,6 +109,8 @@ def test_actor_stores_the_smoothed_target_with_its_floor():
         assert (policy[~legal] == 0).all()
         assert (np.where(legal, policy, 1.0) >= np.broadcast_to(floor, legal.shape) - 1e-6).all()
         np.testing.assert_allclose(policy.sum(1), 1.0, rtol=1e-5)
-        # Two simulations visit at most two actions: the unvisited legal ones sit at the floor.
+        # Two simulations visit at most two actions: with three or more legal, the unvisited
+        # ones sit at the floor.
         at_floor = legal & np.isclose(policy, np.broadcast_to(floor, legal.shape))
-        assert at_floor.sum(1).min() >= 1
+        wide = legal.sum(1) >= 3
+        assert wide.any() and (at_floor.sum(1)[wide] >= legal.sum(1)[wide] - 2).all()
