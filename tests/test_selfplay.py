@@ -8,6 +8,16 @@ from muzero.inference import NetworkSearch
 from muzero.selfplay import SelfPlayActor, explore, smooth_policy_target
 
 
+def make_actor(games: int, overrides: list[str]) -> SelfPlayActor:
+    """A tic-tac-toe actor of `games` games with an untrained network and config overrides."""
+    config = load_config(
+        "configs/tictactoe.toml", [f"selfplay.games_per_actor={games}", *overrides]
+    )
+    network, _ = build_network(config)
+    search = NetworkSearch(network, config.search, 1.0, two_player=True)
+    return SelfPlayActor(make_game(config, games, seed=0), search, config, np.random.default_rng(0))
+
+
 def test_explore_off_keeps_the_search_actions():
     action = np.array([1, 2, 3])
     legal = np.ones((3, 9), bool)
@@ -38,18 +48,8 @@ def test_explore_swaps_about_the_given_share():
 def test_actor_marks_the_random_moves_that_replaced_the_search_move():
     records = {}
     for probability in (0.0, 0.5):
-        config = load_config(
-            "configs/tictactoe.toml",
-            [
-                "selfplay.games_per_actor=16",
-                "search.num_simulations=2",
-                f"selfplay.random_move_probability={probability}",
-            ],
-        )
-        network, _ = build_network(config)
-        search = NetworkSearch(network, config.search, 1.0, two_player=True)
-        actor = SelfPlayActor(
-            make_game(config, 16, seed=0), search, config, np.random.default_rng(0)
+        actor = make_actor(
+            16, ["search.num_simulations=2", f"selfplay.random_move_probability={probability}"]
         )
         records[probability] = actor.play_games(16)
     assert all(r.explored is None for r in records[0.0])
@@ -64,12 +64,8 @@ def test_actor_marks_the_random_moves_that_replaced_the_search_move():
 
 def test_actor_records_the_network_value_of_each_root():
     """network_values[t] is f(h(o_t))'s value, as the search saw it before simulating."""
-    config = load_config(
-        "configs/tictactoe.toml", ["selfplay.games_per_actor=4", "search.num_simulations=4"]
-    )
-    network, _ = build_network(config)
-    search = NetworkSearch(network, config.search, 1.0, two_player=True)
-    actor = SelfPlayActor(make_game(config, 4, seed=0), search, config, np.random.default_rng(0))
+    actor = make_actor(4, ["search.num_simulations=4"])
+    search = actor.search
     records = actor.play_games(4)
     for record in records:
         assert record.network_values is not None
@@ -91,17 +87,7 @@ def test_smooth_policy_target_golden_values():
 
 
 def test_actor_stores_the_smoothed_target_with_its_floor():
-    config = load_config(
-        "configs/tictactoe.toml",
-        [
-            "selfplay.games_per_actor=4",
-            "search.num_simulations=2",
-            "selfplay.policy_target_smoothing=0.5",
-        ],
-    )
-    network, _ = build_network(config)
-    search = NetworkSearch(network, config.search, 1.0, two_player=True)
-    actor = SelfPlayActor(make_game(config, 4, seed=0), search, config, np.random.default_rng(0))
+    actor = make_actor(4, ["search.num_simulations=2", "selfplay.policy_target_smoothing=0.5"])
     for record in actor.play_games(4):
         legal = record.legal_masks
         floor = 0.5 / legal.sum(1, keepdims=True)
