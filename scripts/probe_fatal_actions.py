@@ -11,7 +11,17 @@ Q(s, a) = r + discount * v(g(s, a)) of every fatal action with every safe one. R
 - `fatal_choices`: how often the acting policy took a fatal action where a safe one existed;
 - `fatal_rate_by_action` and `q_mean_by_action` [A]: over those choice points, how often each
   action is fatal and its mean Q (an action that is seldom fatal yet has the lowest Q is one the
-  model has not learned, such as a move self-play has stopped playing).
+  model has not learned, such as a move self-play has stopped playing);
+- `prior_auc`: the `q_auc` of a state-blind scorer that knows only `fatal_rate_by_action` (it
+  ranks each action by minus its fatal rate at these same choice points, ties counting half).
+  The actions are not equally dangerous (in Asterix 'down' is fatal far more often than
+  waiting), so this, not 0.5, is what a Q that has learned anything about the states must beat;
+- `q_auc_by_action` [A]: for each action, how often its Q is lower at the choice points where it
+  is fatal than at those where it is safe (ties half; None without both): whether the model
+  tells a deadly state from a safe one for the same move;
+- `q_mean_by_outcome`: over every state played, each action's mean Q where it is fatal, where it
+  earns a reward at once, and where it does neither ([A] each, None where an outcome never
+  happened): a model that learned rewards but not deaths puts "fatal" near "neither".
 
 MinAtar's spawns happen inside a step, so a copy of the game with its random state replays the
 same spawn: "fatal" is exact for the state the agent was in, including hazards it could not see
@@ -39,13 +49,66 @@ import muzero
 from muzero.runtime import configure_torch
 
 
-def fatal_actions(env) -> np.ndarray:
-    """[A] bool: which actions end the episode at once, by stepping copies of the MinAtar game."""
+def step_outcomes(env) -> tuple[np.ndarray, np.ndarray]:
+    """(reward [A], fatal [A] bool) of each action, by stepping copies of the MinAtar game once."""
     base = env.unwrapped
+    reward = np.zeros(len(base.action_set), np.float64)
     fatal = np.zeros(len(base.action_set), bool)
     for a, game_action in enumerate(base.action_set):
-        _, fatal[a] = copy.deepcopy(base.game.env).act(game_action)
-    return fatal
+        reward[a], fatal[a] = copy.deepcopy(base.game.env).act(game_action)
+    return reward, fatal
+
+
+def fatal_actions(env) -> np.ndarray:
+    """[A] bool: which actions end the episode at once, by stepping copies of the MinAtar game."""
+    return step_outcomes(env)[1]
+
+
+def rank_auc(low: np.ndarray, high: np.ndarray) -> float:
+    """P(x < y) for x from `low` [N] and y from `high` [M], ties counting half."""
+    less = (low[:, None] < high[None, :]).mean()
+    ties = (low[:, None] == high[None, :]).mean()
+    return float(less + 0.5 * ties)
+
+
+def prior_auc(fatal: list[np.ndarray]) -> float | None:
+    """The fatal-vs-safe pair score of a state-blind scorer: each action scored by minus its
+    fatal rate over the choice points' masks `fatal` (a list of [A] bool), ties counting half;
+    None without choice points."""
+    if not fatal:
+        return None
+    score = -np.mean(fatal, axis=0)
+    wins = [rank_auc(score[f], score[~f]) * f.sum() * (~f).sum() for f in fatal]
+    return float(sum(wins) / sum(f.sum() * (~f).sum() for f in fatal))
+
+
+def auc_by_action(fatal: list[np.ndarray], q: list[np.ndarray]) -> list[float | None] | None:
+    """[A]: per action, how often its Q at the choice points where it is fatal is below its Q
+    at those where it is safe (ties half); None for an action without both, None without any."""
+    if not fatal:
+        return None
+    fatal_m, q_m = np.array(fatal), np.array(q)
+    out: list[float | None] = []
+    for a in range(fatal_m.shape[1]):
+        f = fatal_m[:, a]
+        out.append(round(rank_auc(q_m[f, a], q_m[~f, a]), 4) if f.any() and (~f).any() else None)
+    return out
+
+
+def by_outcome(
+    fatal: list[np.ndarray], reward: list[np.ndarray], q: list[np.ndarray]
+) -> dict[str, list[float | None]]:
+    """Each action's mean Q [A] where it is fatal, where it earns a reward and is not fatal,
+    and where it does neither, over all states' masks and Q (lists of [A])."""
+    fatal_m, q_m = np.array(fatal, bool), np.array(q, np.float64)
+    paid = (np.array(reward) > 0) & ~fatal_m
+    out: dict[str, list[float | None]] = {}
+    for name, mask in (("fatal", fatal_m), ("reward", paid), ("neither", ~fatal_m & ~paid)):
+        out[name] = [
+            round(float(q_m[mask[:, a], a].mean()), 4) if mask[:, a].any() else None
+            for a in range(q_m.shape[1])
+        ]
+    return out
 
 
 def pair_wins(scores: np.ndarray, fatal: np.ndarray) -> list[bool]:
@@ -146,14 +209,20 @@ def main() -> None:
     q_pairs: list[bool] = []
     point_fatal: list[np.ndarray] = []  # [A] per choice point
     point_q: list[np.ndarray] = []
+    all_fatal: list[np.ndarray] = []  # [A] per state played
+    all_reward: list[np.ndarray] = []
+    all_q: list[np.ndarray] = []
     returns, steps, fatal_choices = [], 0, 0
     for episode in range(args.episodes):
         observation, _ = env.reset(seed=args.seed + episode)
         scorer.reset()
         done, episode_return = False, 0.0
         while not done:
-            fatal = fatal_actions(env)
+            reward_now, fatal = step_outcomes(env)
             logits, q = scorer.scores(np.asarray(observation))
+            all_fatal.append(fatal)
+            all_reward.append(reward_now)
+            all_q.append(np.asarray(q, np.float64))
             if args.act == "search":
                 action = scorer.search_action()
             else:
@@ -181,7 +250,10 @@ def main() -> None:
         "fatal_choices": fatal_choices,
         "pairs": len(q_pairs),
         "q_auc": float(np.mean(q_pairs)) if q_pairs else None,
+        "prior_auc": prior_auc(point_fatal),
         **by_action(point_fatal, point_q),
+        "q_auc_by_action": auc_by_action(point_fatal, point_q),
+        "q_mean_by_outcome": by_outcome(all_fatal, all_reward, all_q),
     }
     print_result(result)
 

@@ -143,7 +143,7 @@ def test_fatal_action_probe_finds_the_move_into_an_enemy():
     import minatar.gym
 
     sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
-    from probe_fatal_actions import fatal_actions, pair_wins
+    from probe_fatal_actions import fatal_actions, pair_wins, step_outcomes
 
     minatar.gym.register_envs()
     env = gymnasium.make("MinAtar/Asterix-v0", sticky_action_prob=0.0)
@@ -158,6 +158,9 @@ def test_fatal_action_probe_finds_the_move_into_an_enemy():
     q = np.array([0.5, 0.2, 0.9, 0.1, 0.5, 0.5])
     # The fatal action's 0.2 against the safe 0.5, 0.9, 0.1, 0.5, 0.5.
     assert pair_wins(q, fatal) == [True, True, False, True, True]
+    game.entities[4] = [4, 5, True, True]  # gold there instead: 'l' collects it
+    reward, fatal = step_outcomes(env)
+    assert reward.tolist() == [0, 1, 0, 0, 0, 0] and not fatal.any()
 
 
 def test_fatal_action_probe_by_action_golden_values():
@@ -174,6 +177,35 @@ def test_fatal_action_probe_by_action_golden_values():
         "q_mean_by_action": [0.5, 0.5, 3.0],
     }
     assert by_action([], []) == {"fatal_rate_by_action": None, "q_mean_by_action": None}
+
+
+def test_fatal_action_probe_reference_scores_golden_values():
+    """The state-blind reference (prior_auc), the per-action AUC and the Q by outcome."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
+    from probe_fatal_actions import auc_by_action, by_outcome, prior_auc, rank_auc
+
+    assert rank_auc(np.array([0.0, 1.0]), np.array([1.0, 2.0])) == 0.875  # 3 wins and a tie of 4
+    fatal = [np.array(m) for m in ([True, False, False], [True, True, False], [False, False, True])]
+    # Fatal rates [2/3, 1/3, 1/3]: the pairs score 2/2, 1.5/2 (a tie) and 0.5/2 (a loss, a tie).
+    assert prior_auc(fatal) == 4 / 6
+    assert prior_auc([]) is None
+    q = [np.array(v) for v in ([0.0, 1.0, 2.0], [1.0, 0.0, 4.0], [2.0, 0.0, 0.0])]
+    # Action 1 is fatal at the second point only: Q 0 against the safe 1 and 0 (a tie).
+    assert auc_by_action(fatal, q) == [1.0, 0.75, 1.0]
+    assert auc_by_action([np.array([True, False])], [np.array([0.0, 1.0])]) == [None, None]
+    out = by_outcome(
+        [np.array([True, False, False]), np.array([False, False, False])],
+        [np.array([1.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])],  # a fatal reward is "fatal"
+        [np.array([0.1, 2.0, 3.0]), np.array([4.0, 5.0, 6.0])],
+    )
+    assert out == {
+        "fatal": [0.1, None, None],
+        "reward": [4.0, 2.0, None],
+        "neither": [None, 5.0, 4.5],
+    }
 
 
 def test_probe_scores_a_saved_dqn_as_its_q(tmp_path):
