@@ -208,6 +208,31 @@ def test_fatal_action_probe_reference_scores_golden_values():
     }
 
 
+def test_offline_q_probe_scores_golden_values():
+    """scripts/offline_q_probe.py: the choice-point AUC, the pooled per-action AUC and the mean
+    Q of fatal, rewarded and other moves."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
+    from offline_q_probe import score_q
+
+    q = np.array([[0.0, 1.0], [1.0, 4.0], [2.0, 3.0]])
+    fatal = np.array([[True, False], [False, False], [False, True]])
+    reward = np.array([[0.0, 0.0], [0.0, 1.0], [0.0, 0.0]])
+    # Choice points: rows 0 (0 < 1, right) and 2 (3 < 2, wrong). Action 0: fatal Q 0 below both
+    # safe ones; action 1: fatal Q 3 against safe 1 and 4, one of two: (2 + 1) / 4 pairs.
+    assert score_q(q, fatal, reward) == {
+        "q_auc": 0.5,
+        "fatal_auc": 0.75,
+        "q_fatal": 1.5,
+        "q_reward": 4.0,
+        "q_neither": round(4 / 3, 4),
+    }
+    none = score_q(q, np.zeros_like(fatal), np.zeros_like(reward))
+    assert none["q_auc"] is None and none["fatal_auc"] is None and none["q_fatal"] is None
+
+
 def test_probe_scores_a_saved_dqn_as_its_q(tmp_path):
     """probe_fatal_actions.py --dqn: a network saved by bench_dqn_minatar.py --save is scored by
     its own Q-values, for both acting and the fatal-move comparison."""
