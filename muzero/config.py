@@ -210,6 +210,8 @@ class TrainingConfig:
     value_loss_weight: float = field(default=1.0, metadata=_range(0.0))
     reward_loss_weight: float = field(default=1.0, metadata=_range(0.0))
     policy_loss_weight: float = field(default=1.0, metadata=_range(0.0))
+    # s_k, the weight of each recurrent step's losses (k = 1..K); 0 is the paper's 1/K (pc1).
+    recurrent_loss_scale: float = field(default=0.0, metadata=_range(0.0))
     # EfficientZero's temporal consistency (FIDELITY E1; EZ 2): negative cosine similarity
     # between g's unrolled states and h of the real observations, through network's projector.
     # 0 (the MuZero paper) skips it.

@@ -135,8 +135,9 @@ def unrolled_loss(
         policy_logits = policy_logits.unflatten(0, (num_unroll + 1, -1))  # [K + 1, B, A]
         value_logits = value_logits.unflatten(0, (num_unroll + 1, -1))  # [K + 1, B, V]
 
-    # s_0 = 1 for the initial inference, s_k = 1/K for each recurrent step.
-    step_scale = torch.full((num_unroll + 1, 1), 1.0 / max(num_unroll, 1), device=device)
+    # s_0 = 1 for the initial inference, s_k = 1/K (or the configured s_k) for each recurrent step.
+    recurrent_scale = config.recurrent_loss_scale or 1.0 / max(num_unroll, 1)
+    step_scale = torch.full((num_unroll + 1, 1), recurrent_scale, device=device)
     step_scale[0] = 1.0
     value_loss = (step_scale * value_mask * network.value_head.loss(value_logits, z)).sum(0)
     policy_loss = (step_scale * policy_mask * policy_cross_entropy(policy_logits, pi)).sum(0)

@@ -68,17 +68,21 @@ def grads(model, loss):
     return {n: float(p.grad) for n, p in model.named_parameters()}
 
 
+@pytest.mark.parametrize("recurrent_scale", [0.0, 1.0])
 @pytest.mark.parametrize("k", range(K + 1))
-def test_gradient_scales(k):
-    config = TrainingConfig(num_unroll_steps=K, reward_loss_weight=0.0)
+def test_gradient_scales(k, recurrent_scale):
+    config = TrainingConfig(
+        num_unroll_steps=K, reward_loss_weight=0.0, recurrent_loss_scale=recurrent_scale
+    )
     model = LinearModel()
     got = grads(model, unrolled_loss(model, one_step_batch(k), config).total)
     # The same loss term computed by hand without any gradient scaling.
     ref = LinearModel()
     s = ref.a * 1.0 + k * ref.b
     plain = grads(ref, (torch.tanh(ref.c * s) - 1.0) ** 2)
-    step = 1.0 if k == 0 else 1.0 / K
-    # The head at step k reads the unscaled state: its parameter sees exactly the 1/K scale.
+    # s_k: the paper's 1/K by default (0), else the configured scale.
+    step = 1.0 if k == 0 else (recurrent_scale or 1.0 / K)
+    # The head at step k reads the unscaled state: its parameter sees exactly the s_k scale.
     assert got["c"] == pytest.approx(step * plain["c"], rel=1e-5)
     # Each dynamics step after the first halves the gradient into the state it receives.
     halvings = max(k - 1, 0)
