@@ -59,11 +59,6 @@ def step_outcomes(env) -> tuple[np.ndarray, np.ndarray]:
     return reward, fatal
 
 
-def fatal_actions(env) -> np.ndarray:
-    """[A] bool: which actions end the episode at once, by stepping copies of the MinAtar game."""
-    return step_outcomes(env)[1]
-
-
 def rank_auc(low: np.ndarray, high: np.ndarray) -> float:
     """P(x < y) for x from `low` [N] and y from `high` [M], ties counting half."""
     less = (low[:, None] < high[None, :]).mean()

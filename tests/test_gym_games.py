@@ -143,7 +143,7 @@ def test_fatal_action_probe_finds_the_move_into_an_enemy():
     import minatar.gym
 
     sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
-    from probe_fatal_actions import fatal_actions, pair_wins, step_outcomes
+    from probe_fatal_actions import pair_wins, step_outcomes
 
     minatar.gym.register_envs()
     env = gymnasium.make("MinAtar/Asterix-v0", sticky_action_prob=0.0)
@@ -152,7 +152,7 @@ def test_fatal_action_probe_finds_the_move_into_an_enemy():
     game.entities = [None] * 8
     game.entities[4] = [4, 5, True, False]  # an enemy just left of the player at (5, 5)
     game.spawn_timer = game.move_timer = 3  # nothing spawns or moves this frame
-    fatal = fatal_actions(env)
+    _, fatal = step_outcomes(env)
     assert fatal.tolist() == [False, True, False, False, False, False]  # only 'l' (1) kills
     assert game.entities[4] == [4, 5, True, False] and not game.terminal  # copies only
     q = np.array([0.5, 0.2, 0.9, 0.1, 0.5, 0.5])
