@@ -33,7 +33,7 @@ import time
 import numpy as np
 import torch
 from benchlib import print_result, read_last_segments
-from probe_fatal_actions import ModelScorer, pair_wins, rank_auc, step_outcomes
+from probe_fatal_actions import ModelScorer, action_aucs, pair_wins, step_outcomes
 from q_spread import one_step_q
 
 from muzero.networks import MuZeroNetwork
@@ -82,12 +82,7 @@ def score_q(q: np.ndarray, fatal: np.ndarray, reward: np.ndarray) -> dict[str, f
     reward [N, A]; None where a figure has no examples."""
     choice = fatal.any(1) & ~fatal.all(1)
     pairs = [w for qq, f in zip(q[choice], fatal[choice], strict=True) for w in pair_wins(qq, f)]
-    wins = total = 0.0
-    for a in range(q.shape[1]):
-        low, high = q[fatal[:, a], a], q[~fatal[:, a], a]
-        if low.size and high.size:
-            wins += rank_auc(low, high) * low.size * high.size
-            total += low.size * high.size
+    _, fatal_auc = action_aucs(fatal, q)
     paid = (reward > 0) & ~fatal
     neither = ~fatal & ~paid
 
@@ -96,7 +91,7 @@ def score_q(q: np.ndarray, fatal: np.ndarray, reward: np.ndarray) -> dict[str, f
 
     return {
         "q_auc": round(float(np.mean(pairs)), 4) if pairs else None,
-        "fatal_auc": round(wins / total, 4) if total else None,
+        "fatal_auc": None if fatal_auc is None else round(fatal_auc, 4),
         "q_fatal": mean(fatal),
         "q_reward": mean(paid),
         "q_neither": mean(neither),

@@ -77,17 +77,31 @@ def prior_auc(fatal: list[np.ndarray]) -> float | None:
     return float(sum(wins) / sum(f.sum() * (~f).sum() for f in fatal))
 
 
+def action_aucs(fatal: np.ndarray, q: np.ndarray) -> tuple[list[float | None], float | None]:
+    """Per action [A], how often its Q in the states [N] where it is fatal is below its Q in
+    those where it is safe (ties half; None without both), and the same pooled over the actions
+    weighted by their pairs (None without any), from fatal [N, A] bool and Q [N, A]."""
+    per_action: list[float | None] = []
+    wins = pairs = 0.0
+    for a in range(fatal.shape[1]):
+        low, high = q[fatal[:, a], a], q[~fatal[:, a], a]
+        if not (low.size and high.size):
+            per_action.append(None)
+            continue
+        auc = rank_auc(low, high)
+        per_action.append(auc)
+        wins += auc * low.size * high.size
+        pairs += low.size * high.size
+    return per_action, (wins / pairs if pairs else None)
+
+
 def auc_by_action(fatal: list[np.ndarray], q: list[np.ndarray]) -> list[float | None] | None:
-    """[A]: per action, how often its Q at the choice points where it is fatal is below its Q
-    at those where it is safe (ties half); None for an action without both, None without any."""
+    """[A]: `action_aucs` per action over the choice points' masks and Q (lists of [A]),
+    rounded; None without choice points."""
     if not fatal:
         return None
-    fatal_m, q_m = np.array(fatal), np.array(q)
-    out: list[float | None] = []
-    for a in range(fatal_m.shape[1]):
-        f = fatal_m[:, a]
-        out.append(round(rank_auc(q_m[f, a], q_m[~f, a]), 4) if f.any() and (~f).any() else None)
-    return out
+    per_action, _ = action_aucs(np.array(fatal, bool), np.array(q, np.float64))
+    return [None if auc is None else round(auc, 4) for auc in per_action]
 
 
 def by_outcome(
