@@ -65,16 +65,20 @@ def test_minmax_known_bounds() -> None:
 
 @pytest.mark.parametrize("two_player", [False, True])
 @pytest.mark.parametrize("discount", [1.0, 0.9])
-def test_backup_two_ply(two_player: bool, discount: float) -> None:
+@pytest.mark.parametrize("continuation", [(1.0, 1.0), (0.5, 0.25)])
+def test_backup_two_ply(
+    two_player: bool, discount: float, continuation: tuple[float, float]
+) -> None:
     num_actions = 3
     v0, (a1, r1, v1), (a2, r2, v2) = 0.1, (2, 0.5, 0.3), (0, -0.25, 0.8)
+    c1, c2 = continuation  # a termination head's 1 - P(end) on the edges into nodes 1 and 2
     sd = sign_discount(discount, two_player)
     assert sd == (-discount if two_player else discount)
     tree = make_tree(1, 2, num_actions, logprior=False)
     arrays = (
         tree.children_index, tree.children_visits, tree.children_q, tree.children_prior,
         tree.children_logprior, tree.node_visits, tree.node_value_sum, tree.node_reward,
-        tree.node_raw_value, tree.node_parent, tree.node_action,
+        tree.node_continuation, tree.node_raw_value, tree.node_parent, tree.node_action,
     )  # fmt: skip
     prior = np.full((1, num_actions), 1.0 / num_actions)
     init_root(
@@ -83,32 +87,34 @@ def test_backup_two_ply(two_player: bool, discount: float) -> None:
     )  # fmt: skip
     logits = np.zeros((1, num_actions), np.float32)
 
-    def grow(node: int, parent: int, action: int, reward: float, value: float) -> None:
-        expand_node(0, node, parent, action, reward, value, logits, *arrays, False)
+    def grow(node: int, parent: int, action: int, reward: float, c: float, value: float) -> None:
+        expand_node(0, node, parent, action, reward, c, value, logits, *arrays, False)
         backup(
             0, node, value, sd, tree.children_visits, tree.children_q, tree.node_visits,
-            tree.node_value_sum, tree.node_reward, tree.node_parent, tree.node_action,
-            tree.minmax, True,
+            tree.node_value_sum, tree.node_reward, tree.node_continuation, tree.node_parent,
+            tree.node_action, tree.minmax, True,
         )  # fmt: skip
 
-    grow(1, 0, a1, r1, v1)
-    grow(2, 1, a2, r2, v2)
-    # G^k = sum_tau discount^tau r_{k+1+tau} + discount^(l-k) v^l, each term signed by who moved.
-    g1 = r2 + sd * v2  # the return node 1 sees from the leaf
-    g0 = r1 + sd * g1
+    grow(1, 0, a1, r1, c1, v1)
+    grow(2, 1, a2, r2, c2, v2)
+    # G^k = sum_tau discount^tau r_{k+1+tau} + discount^(l-k) v^l, each term signed by who moved
+    # and each discount times the edge's continuation.
+    g1 = r2 + sd * c2 * v2  # the return node 1 sees from the leaf
+    g0 = r1 + sd * c1 * g1
     if not two_player:
-        assert g0 == pytest.approx(r1 + discount * r2 + discount**2 * v2)
+        assert g0 == pytest.approx(r1 + discount * c1 * r2 + discount**2 * c1 * c2 * v2)
     else:
-        assert g0 == pytest.approx(r1 - discount * r2 + discount**2 * v2)
+        assert g0 == pytest.approx(r1 - discount * c1 * r2 + discount**2 * c1 * c2 * v2)
     assert list(tree.node_visits[0]) == [3, 2, 1]
+    assert list(tree.node_continuation[0]) == [1.0, c1, c2]
     assert tree.node_value_sum[0, 2] == pytest.approx(v2)
     assert tree.node_value_sum[0, 1] == pytest.approx(v1 + g1)
-    assert tree.node_value_sum[0, 0] == pytest.approx(v0 + (r1 + sd * v1) + g0)
-    assert tree.children_q[0, 1, a2] == pytest.approx(r2 + sd * v2)
-    assert tree.children_q[0, 0, a1] == pytest.approx(r1 + sd * (v1 + g1) / 2)
+    assert tree.node_value_sum[0, 0] == pytest.approx(v0 + (r1 + sd * c1 * v1) + g0)
+    assert tree.children_q[0, 1, a2] == pytest.approx(r2 + sd * c2 * v2)
+    assert tree.children_q[0, 0, a1] == pytest.approx(r1 + sd * c1 * (v1 + g1) / 2)
     assert tree.children_visits[0, 0, a1] == 2 and tree.children_visits[0, 1, a2] == 1
-    # Min-max saw every edge Q on the paths: r1 + sd*v1, then r2 + sd*v2 and the updated Q(0, a1).
-    seen = [r1 + sd * v1, r2 + sd * v2, r1 + sd * (v1 + g1) / 2]
+    # Min-max saw every edge Q on the paths: Q(0, a1), then Q(1, a2) and the updated Q(0, a1).
+    seen = [r1 + sd * c1 * v1, r2 + sd * c2 * v2, r1 + sd * c1 * (v1 + g1) / 2]
     assert tree.minmax[0] == pytest.approx([min(seen), max(seen)])
 
 
@@ -279,3 +285,37 @@ def test_per_root_temperature() -> None:
     assert len(set(action[1::2].tolist())) == 3
     with pytest.raises(ValueError):
         sample_action(visits, -1.0, rng)
+
+
+# --- a learned continuation (termination head) in the whole search --------------------------------
+
+
+@pytest.mark.parametrize("algorithm", ["puct", "gumbel"])
+def test_search_scales_each_child_by_its_continuation(algorithm: str) -> None:
+    from muzero.config import SearchConfig
+    from muzero.search import RecurrentInference, RootInference, search
+
+    batch, num_actions, discount = 2, 3, 0.9
+    # Every state is worth 1 and no step pays; action 0 ends the episode with certainty,
+    # action 1 half the time, action 2 never.
+    ends = np.array([1.0, 0.5, 0.0])
+
+    def recurrent_fn(parent, action, new_node):
+        return RecurrentInference(
+            reward=np.zeros(batch, np.float32),
+            value=np.ones(batch, np.float32),
+            prior_logits=np.zeros((batch, num_actions), np.float32),
+            continuation=(1.0 - ends[action]).astype(np.float32),
+        )
+
+    root = RootInference(np.ones(batch, np.float32), np.zeros((batch, num_actions), np.float32))
+    config = SearchConfig(algorithm=algorithm, num_simulations=3, max_num_considered_actions=3)
+    result = search(
+        root, recurrent_fn, np.ones((batch, num_actions), bool), config, discount=discount,
+        two_player=False, rng=np.random.default_rng(0), add_noise=False,
+    )  # fmt: skip
+    # A child searched once holds the leaf's value: Q = r + discount * c * v.
+    once = result.visit_counts == 1
+    expected = np.broadcast_to(discount * (1.0 - ends), once.shape)
+    np.testing.assert_allclose(result.q_values[once], expected[once], rtol=1e-6)
+    assert once[:, 0].all()  # the dead end is worth nothing, so it is never searched twice

@@ -123,6 +123,7 @@ def gumbel_simulate(
     node_visits: np.ndarray,
     node_value_sum: np.ndarray,
     node_reward: np.ndarray,
+    node_continuation: np.ndarray,
     node_raw_value: np.ndarray,
     node_parent: np.ndarray,
     node_action: np.ndarray,
@@ -132,6 +133,7 @@ def gumbel_simulate(
     parents: np.ndarray,
     actions: np.ndarray,
     reward: np.ndarray,
+    continuation: np.ndarray,
     value: np.ndarray,
     logits: np.ndarray,
     next_parents: np.ndarray,
@@ -159,14 +161,15 @@ def gumbel_simulate(
     for b in range(batch):
         if new_node > 0:
             expand_node(
-                b, new_node, parents[b], actions[b], reward[b], value[b], logits,
+                b, new_node, parents[b], actions[b], reward[b], continuation[b], value[b], logits,
                 children_index, children_visits, children_q, children_prior, children_logprior,
-                node_visits, node_value_sum, node_reward, node_raw_value, node_parent, node_action,
-                True,
+                node_visits, node_value_sum, node_reward, node_continuation, node_raw_value,
+                node_parent, node_action, True,
             )  # fmt: skip
             backup(
                 b, new_node, np.float64(value[b]), sign_discount, children_visits, children_q,
-                node_visits, node_value_sum, node_reward, node_parent, node_action, minmax, False,
+                node_visits, node_value_sum, node_reward, node_continuation, node_parent,
+                node_action, minmax, False,
             )  # fmt: skip
         if not select_next:
             continue

@@ -23,6 +23,9 @@ class RecurrentInference:
     reward: np.ndarray  # [B] float32, the reward of the player who took the action (the mover)
     value: np.ndarray  # [B] float32, for the player to move at the new node
     prior_logits: np.ndarray  # [B, A] float32
+    # [B] float32 in [0, 1], 1 - P(the episode ended on this step) (mctx's per-step discount,
+    # which the search multiplies into the edge's discount); None: the episode goes on (1)
+    continuation: np.ndarray | None = None
 
 
 # recurrent_fn(parent_node [B] int64, action [B] int64, new_node) -> RecurrentInference.
@@ -67,15 +70,25 @@ def check_inputs(
 
 def as_inference_arrays(
     out: RecurrentInference, batch: int, num_actions: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(reward [B], value [B], logits [B, A]) as contiguous float32; copies only when needed."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(reward [B], continuation [B], value [B], logits [B, A]) as contiguous float32 (the
+    continuation 1 where out has none); copies only when needed."""
     reward = np.ascontiguousarray(out.reward, dtype=np.float32)
     value = np.ascontiguousarray(out.value, dtype=np.float32)
     logits = np.ascontiguousarray(out.prior_logits, dtype=np.float32)
-    if reward.shape != (batch,) or value.shape != (batch,) or logits.shape != (batch, num_actions):
+    if out.continuation is None:
+        continuation = np.ones(batch, np.float32)
+    else:
+        continuation = np.ascontiguousarray(out.continuation, dtype=np.float32)
+    if (
+        reward.shape != (batch,)
+        or value.shape != (batch,)
+        or continuation.shape != (batch,)
+        or logits.shape != (batch, num_actions)
+    ):
         raise ValueError(
-            f"recurrent_fn returned reward {reward.shape}, value {value.shape}, "
-            f"prior_logits {logits.shape}; expected ({batch},), ({batch},), "
-            f"({batch}, {num_actions})"
+            f"recurrent_fn returned reward {reward.shape}, continuation {continuation.shape}, "
+            f"value {value.shape}, prior_logits {logits.shape}; expected ({batch},) for the "
+            f"first three and ({batch}, {num_actions})"
         )
-    return reward, value, logits
+    return reward, continuation, value, logits

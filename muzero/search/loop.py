@@ -15,7 +15,8 @@ def tree_arrays(tree: Tree) -> tuple[np.ndarray, ...]:
     return (
         tree.children_index, tree.children_visits, tree.children_q, tree.children_prior,
         tree.children_logprior, tree.node_visits, tree.node_value_sum, tree.node_reward,
-        tree.node_raw_value, tree.node_parent, tree.node_action, tree.root_legal, tree.minmax,
+        tree.node_continuation, tree.node_raw_value, tree.node_parent, tree.node_action,
+        tree.root_legal, tree.minmax,
     )  # fmt: skip
 
 
@@ -37,17 +38,17 @@ def run_simulations(
     no_reward = np.zeros(batch, np.float32)
     no_logits = np.zeros((batch, num_actions), np.float32)
     simulate(
-        *arrays, 0, parents[0], actions[0], no_reward, no_reward, no_logits, parents[0], actions[0],
-        True, *params,
+        *arrays, 0, parents[0], actions[0], no_reward, no_reward, no_reward, no_logits,
+        parents[0], actions[0], True, *params,
     )  # fmt: skip
     for k in range(num_simulations):
         out = recurrent_fn(parents[k], actions[k], k + 1)
-        reward, value, logits = as_inference_arrays(out, batch, num_actions)
+        reward, continuation, value, logits = as_inference_arrays(out, batch, num_actions)
         more = k + 1 < num_simulations
         nxt = k + 1 if more else k
         simulate(
-            *arrays, k + 1, parents[k], actions[k], reward, value, logits, parents[nxt],
-            actions[nxt], more, *params,
+            *arrays, k + 1, parents[k], actions[k], reward, continuation, value, logits,
+            parents[nxt], actions[nxt], more, *params,
         )  # fmt: skip
     return parents, actions
 

@@ -109,6 +109,7 @@ def puct_simulate(
     node_visits: np.ndarray,
     node_value_sum: np.ndarray,
     node_reward: np.ndarray,
+    node_continuation: np.ndarray,
     node_raw_value: np.ndarray,
     node_parent: np.ndarray,
     node_action: np.ndarray,
@@ -118,6 +119,7 @@ def puct_simulate(
     parents: np.ndarray,
     actions: np.ndarray,
     reward: np.ndarray,
+    continuation: np.ndarray,
     value: np.ndarray,
     logits: np.ndarray,
     next_parents: np.ndarray,
@@ -130,22 +132,24 @@ def puct_simulate(
     """Finish one simulation and start the next, tree by tree.
 
     If new_node > 0, expand `new_node` under (parents[b], actions[b]) with the model output
-    (reward [B], value [B], logits [B, A]) and back it up. Then, if `select_next`, descend from the
-    root by pUCT to the first unexpanded edge and write it to next_parents [B], next_actions [B].
+    (reward [B], continuation [B], value [B], logits [B, A]) and back it up. Then, if
+    `select_next`, descend from the root by pUCT to the first unexpanded edge and write it to
+    next_parents [B], next_actions [B].
     One fused pass keeps each tree's rows in cache between backup and the next descent.
     """
     batch = children_index.shape[0]
     for b in range(batch):
         if new_node > 0:
             expand_node(
-                b, new_node, parents[b], actions[b], reward[b], value[b], logits,
+                b, new_node, parents[b], actions[b], reward[b], continuation[b], value[b], logits,
                 children_index, children_visits, children_q, children_prior, children_logprior,
-                node_visits, node_value_sum, node_reward, node_raw_value, node_parent, node_action,
-                False,
+                node_visits, node_value_sum, node_reward, node_continuation, node_raw_value,
+                node_parent, node_action, False,
             )  # fmt: skip
             backup(
                 b, new_node, np.float64(value[b]), sign_discount, children_visits, children_q,
-                node_visits, node_value_sum, node_reward, node_parent, node_action, minmax, True,
+                node_visits, node_value_sum, node_reward, node_continuation, node_parent,
+                node_action, minmax, True,
             )  # fmt: skip
         if select_next:
             q_shift, q_scale = minmax_affine(minmax[b, 0], minmax[b, 1])

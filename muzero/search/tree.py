@@ -6,7 +6,9 @@ simulations needs N = S + 1 nodes per root. Edge statistics live in [B, N, A] ar
 
 Sign convention (mctx): every stored value is from the perspective of the player to move at that
 node, and a child seen from its parent is scaled by `sign_discount` = discount (single player) or
--discount (two-player alternating zero-sum), so Q(s, a) = r + sign_discount * V(child).
+-discount (two-player alternating zero-sum) and by the model's continuation c on that edge (mctx's
+per-step discount: 1 - P(the episode ended there) from a termination head, else 1), so
+Q(s, a) = r + sign_discount * c * V(child).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ class Tree:
     node_visits: np.ndarray  # [B, N] int32
     node_value_sum: np.ndarray  # [B, N] float64, sum of returns backed up into the node
     node_reward: np.ndarray  # [B, N] float64, reward on the edge into the node, for its mover
+    node_continuation: np.ndarray  # [B, N] float64, c on the edge into the node (1 at the root)
     node_raw_value: np.ndarray  # [B, N] float64, the network's value of the node
     node_parent: np.ndarray  # [B, N] int32, -1 at the root
     node_action: np.ndarray  # [B, N] int32, action from the parent, -1 at the root
@@ -67,6 +70,7 @@ def make_tree(batch: int, num_simulations: int, num_actions: int, *, logprior: b
         node_visits=np.empty(shape2, np.int32),
         node_value_sum=np.empty(shape2, np.float64),
         node_reward=np.empty(shape2, np.float64),
+        node_continuation=np.empty(shape2, np.float64),
         node_raw_value=np.empty(shape2, np.float64),
         node_parent=np.empty(shape2, np.int32),
         node_action=np.empty(shape2, np.int32),
@@ -134,6 +138,7 @@ def init_root(
     node_visits: np.ndarray,
     node_value_sum: np.ndarray,
     node_reward: np.ndarray,
+    node_continuation: np.ndarray,
     node_raw_value: np.ndarray,
     node_parent: np.ndarray,
     node_action: np.ndarray,
@@ -165,6 +170,7 @@ def init_root(
         node_visits[b, 0] = 1
         node_value_sum[b, 0] = value[b]
         node_reward[b, 0] = 0.0
+        node_continuation[b, 0] = 1.0
         node_raw_value[b, 0] = value[b]
         node_parent[b, 0] = -1
         node_action[b, 0] = -1
@@ -179,6 +185,7 @@ def expand_node(
     parent: int,
     action: int,
     reward: float,
+    continuation: float,
     value: float,
     logits: np.ndarray,
     children_index: np.ndarray,
@@ -189,6 +196,7 @@ def expand_node(
     node_visits: np.ndarray,
     node_value_sum: np.ndarray,
     node_reward: np.ndarray,
+    node_continuation: np.ndarray,
     node_raw_value: np.ndarray,
     node_parent: np.ndarray,
     node_action: np.ndarray,
@@ -203,6 +211,7 @@ def expand_node(
     node_parent[b, node] = parent
     node_action[b, node] = action
     node_reward[b, node] = reward
+    node_continuation[b, node] = continuation
     node_raw_value[b, node] = value
     node_visits[b, node] = 0
     node_value_sum[b, node] = 0.0
@@ -244,6 +253,7 @@ def backup(
     node_visits: np.ndarray,
     node_value_sum: np.ndarray,
     node_reward: np.ndarray,
+    node_continuation: np.ndarray,
     node_parent: np.ndarray,
     node_action: np.ndarray,
     minmax: np.ndarray,
@@ -252,9 +262,9 @@ def backup(
     """Back the leaf value up to the root of tree b (FIDELITY 3.7, two-player sign 3.8).
 
     Walking leaf -> root, each node adds the return G seen from its own player to move, then
-    G <- r + sign_discount * G. The edge into each node gets Q = r + sign_discount * V(node) and,
-    for PUCT, that Q updates the tree's min-max statistics (the value that pUCT normalises; MG's
-    choice, FIDELITY 3.4 / 9.4).
+    G <- r + sign_discount * c * G, c the node's continuation. The edge into each node gets
+    Q = r + sign_discount * c * V(node) and, for PUCT, that Q updates the tree's min-max
+    statistics (the value that pUCT normalises; MG's choice, FIDELITY 3.4 / 9.4).
     """
     node = leaf
     g = value
@@ -266,12 +276,13 @@ def backup(
             return
         action = node_action[b, node]
         reward = node_reward[b, node]
-        q = reward + sign_discount * (node_value_sum[b, node] / node_visits[b, node])
+        edge_discount = sign_discount * node_continuation[b, node]
+        q = reward + edge_discount * (node_value_sum[b, node] / node_visits[b, node])
         children_q[b, parent, action] = q
         children_visits[b, parent, action] += 1
         if track_minmax:
             minmax_update(minmax, b, q)
-        g = reward + sign_discount * g
+        g = reward + edge_discount * g
         node = parent
 
 
