@@ -89,6 +89,10 @@ class NetworkConfig:
     # by training.consistency_loss_weight > 0.
     projection_size: int = field(default=0, metadata=_range(0))  # projector width and output
     predictor_hidden_size: int = field(default=0, metadata=_range(0))  # 0: projection_size / 2
+    # A head on g's next state that predicts whether the step ended the episode (a learned
+    # discount, as mctx's recurrent_fn returns one): the search scales each child's value by
+    # 1 - P(end), and the learner trains it on every unrolled step (training.termination_*).
+    termination_head: bool = False
 
 
 @dataclass(frozen=True)
@@ -212,6 +216,12 @@ class TrainingConfig:
     policy_loss_weight: float = field(default=1.0, metadata=_range(0.0))
     # s_k, the weight of each recurrent step's losses (k = 1..K); 0 is the paper's 1/K (pc1).
     recurrent_loss_scale: float = field(default=0.0, metadata=_range(0.0))
+    # The termination head's binary cross-entropy (network.termination_head): its weight, and
+    # the weight of a step that ended the episode against one that did not. A death is one step
+    # in a hundred; a pos_weight w trains the logit as if deaths were w times as common, and the
+    # learner adds log w to the logit inside the loss, so the head still reads out P(end).
+    termination_loss_weight: float = field(default=1.0, metadata=_range(0.0))
+    termination_pos_weight: float = field(default=1.0, metadata=_range(0.0, lo_open=True))
     # EfficientZero's temporal consistency (FIDELITY E1; EZ 2): negative cosine similarity
     # between g's unrolled states and h of the real observations, through network's projector.
     # 0 (the MuZero paper) skips it.

@@ -58,6 +58,9 @@ class NetworkSearch:
             reward=out.reward.float().cpu().numpy(),
             value=out.value.float().cpu().numpy(),
             prior_logits=out.policy_logits.float().cpu().numpy(),
+            continuation=None
+            if out.continuation is None
+            else out.continuation.float().cpu().numpy(),
         )
 
     @torch.inference_mode()

@@ -2,7 +2,8 @@
 
 Loss per sample, with k = 0..K over the unroll:
     l = sum_k s_k [l^p(pi_{t+k}, p^k) + l^v(z_{t+k}, v^k)] + sum_{k>=1} s_k l^r(u_{t+k}, r^k)
-(plus, optionally, lambda sum_{k>=1} s_k l^c for EfficientZero's consistency, FIDELITY E1)
+(plus, optionally, lambda sum_{k>=1} s_k l^c for EfficientZero's consistency, FIDELITY E1, and
+sum_{k>=1} s_k l^d for a termination head's binary cross-entropy, `termination_loss`)
 where s_0 = 1 and s_k = 1/K for recurrent steps (pc1), the gradient into each hidden state is
 halved at the start of every dynamics step after the first (pc1 `scale_gradient`), and the batch
 is reduced by the mean weighted by importance weights (4.11). With SGD and Adam, weight decay is
@@ -57,6 +58,7 @@ class LossOutput:
     policy: float
     priority: np.ndarray  # [B] |v^0 - z_t|, for refreshing priorities
     consistency: float = 0.0
+    termination: float = 0.0
 
 
 def _has_batch_norm(network: MuZeroNetwork) -> bool:
@@ -94,6 +96,36 @@ def consistency_loss(
     online = network.project(unrolled.flatten(0, 1)[real], online=True)
     loss = loss.masked_scatter(real, negative_cosine_similarity(online, target))
     return loss.view(num_unroll, batch)
+
+
+def termination_loss(
+    network: MuZeroNetwork,
+    unrolled: torch.Tensor,
+    batch: Batch,
+    config: TrainingConfig,
+    device: torch.device | str = "cpu",
+) -> torch.Tensor:
+    """The termination head's loss [K, B] on g's states `unrolled` [K, B, *latent]: binary
+    cross-entropy against batch.terminal at the real steps and the step that ended the game.
+
+    Steps that end the game weigh `termination_pos_weight` w. The loss sees the head's logit
+    plus log w, whose optimum is the logit of P(end) times w / (1 - P(end)) (the odds of a
+    w-weighted positive): so the head itself converges to the logit of P(end), the probability
+    the search needs, while each batch's few deaths pull as hard as w times as many would.
+    """
+    if batch.terminal is None:
+        raise ValueError("network.termination_head needs batches with `terminal` targets")
+    target = torch.as_tensor(batch.terminal, device=device).T[1:]  # [K, B]
+    mask = torch.maximum(torch.as_tensor(batch.policy_mask, device=device).T[1:], target)
+    logits = network.termination(unrolled.flatten(0, 1)).view_as(target)
+    pos_weight = config.termination_pos_weight
+    loss = torch.nn.functional.binary_cross_entropy_with_logits(
+        logits + math.log(pos_weight),
+        target,
+        pos_weight=torch.tensor(pos_weight, device=device),
+        reduction="none",
+    )
+    return loss * mask
 
 
 def unrolled_loss(
@@ -161,6 +193,11 @@ def unrolled_loss(
         consistency = (step_scale[1:] * per_step).sum(0)
     else:
         consistency = torch.zeros_like(value_loss)
+    if getattr(network, "termination_net", None) is not None and num_unroll > 0:
+        per_step = termination_loss(network, torch.stack(hiddens[1:]), batch, config, device)
+        termination = (step_scale[1:] * per_step).sum(0)
+    else:
+        termination = torch.zeros_like(value_loss)
     value_0 = network.value_head.to_scalar(value_logits[0].detach())
     priority = (value_0 - z[0]).abs().cpu().numpy()
 
@@ -168,12 +205,13 @@ def unrolled_loss(
         return (per_sample * weight).mean()
 
     v, r, p = reduce(value_loss), reduce(reward_loss), reduce(policy_loss)
-    c = reduce(consistency)
+    c, d = reduce(consistency), reduce(termination)
     total = (
         config.value_loss_weight * v
         + config.reward_loss_weight * r
         + config.policy_loss_weight * p
         + config.consistency_loss_weight * c
+        + config.termination_loss_weight * d
     )
     return LossOutput(
         total=total,
@@ -182,6 +220,7 @@ def unrolled_loss(
         policy=float(p.detach()),
         priority=priority,
         consistency=float(c.detach()),
+        termination=float(d.detach()),
     )
 
 
@@ -335,6 +374,11 @@ class Learner:
             **(
                 {"consistency_loss": loss.consistency}
                 if self.config.consistency_loss_weight
+                else {}
+            ),
+            **(
+                {"termination_loss": loss.termination}
+                if getattr(self.network, "termination_net", None) is not None
                 else {}
             ),
             "lr": lr,

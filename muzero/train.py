@@ -184,6 +184,8 @@ class Progress:
             )
             if "consistency_loss" in losses:
                 loss += f" c {losses['consistency_loss']:.3f}"
+            if "termination_loss" in losses:
+                loss += f" d {losses['termination_loss']:.3f}"
             loss += ")"
         else:
             loss = "loss - (waiting for data)"

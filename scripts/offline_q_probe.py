@@ -98,11 +98,32 @@ def score_q(q: np.ndarray, fatal: np.ndarray, reward: np.ndarray) -> dict[str, f
     }
 
 
+def continuation(network: MuZeroNetwork, observation: np.ndarray) -> np.ndarray:
+    """The termination head's 1 - P(end) [N, A] after each action from observations [N, *obs]."""
+    num_actions = network.num_actions
+    with torch.inference_mode():
+        hidden = network.representation(torch.as_tensor(observation))
+        hidden = hidden.repeat_interleave(num_actions, dim=0)
+        actions = torch.arange(num_actions).repeat(len(observation))
+        step = network.recurrent_inference(hidden, actions)
+    return step.continuation.view(-1, num_actions).numpy()
+
+
 def probe(network: MuZeroNetwork, labels: dict[str, np.ndarray]) -> dict[str, float | None]:
-    """`score_q` of the network's one-step Q on the labelled states (in eval mode)."""
+    """`score_q` of the network's one-step Q on the labelled states (in eval mode); with a
+    termination head also `end_auc` (`fatal_auc` of its continuation alone) and its mean
+    P(end) after fatal and after safe moves."""
     network.eval()
     _, q = one_step_q(network, labels["observation"], float(labels["discount"]))
-    return score_q(q, labels["fatal"], labels["reward"])
+    scores = score_q(q, labels["fatal"], labels["reward"])
+    if network.termination_net is not None:
+        fatal = labels["fatal"]
+        keep = continuation(network, labels["observation"])
+        _, end_auc = action_aucs(fatal, keep)
+        scores["end_auc"] = None if end_auc is None else round(end_auc, 4)
+        scores["p_end_fatal"] = round(float(1 - keep[fatal].mean()), 4) if fatal.any() else None
+        scores["p_end_safe"] = round(float(1 - keep[~fatal].mean()), 4)
+    return scores
 
 
 def train(args: argparse.Namespace) -> None:
@@ -131,6 +152,8 @@ def train(args: argparse.Namespace) -> None:
             buffer.update_priorities(batch.index, learner.last_priority)
         if step % args.every == 0 or step == args.steps:
             row = {"step": step, **probe(network, labels), "value_loss": losses["value_loss"]}
+            if "termination_loss" in losses:
+                row["termination_loss"] = losses["termination_loss"]
             history.append(row)
             print(row, flush=True)
     seconds = time.perf_counter() - start

@@ -37,14 +37,17 @@ from muzero.search.tree import masked_log_softmax
 def one_step_q(
     network: MuZeroNetwork, observation: np.ndarray, discount: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(f's policy logits [N, A], one-step Q [N, A]) of observations [N, *obs_shape]."""
+    """(f's policy logits [N, A], one-step Q [N, A]) of observations [N, *obs_shape]:
+    Q = r + discount * c * v(g(s, a)), c the termination head's continuation (1 without)."""
     num_actions = network.num_actions
     with torch.inference_mode():
         root = network.initial_inference(torch.as_tensor(observation))
         n = observation.shape[0]
         hidden = root.hidden.repeat_interleave(num_actions, dim=0)  # [N * A, *latent]
         step = network.recurrent_inference(hidden, torch.arange(num_actions).repeat(n))
-        q = (step.reward + discount * step.value).view(n, num_actions)
+        # A termination head's continuation scales the next value, as the search does.
+        value = step.value if step.continuation is None else step.continuation * step.value
+        q = (step.reward + discount * value).view(n, num_actions)
     return root.policy_logits.numpy(), q.numpy()
 
 

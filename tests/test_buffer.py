@@ -66,6 +66,8 @@ def test_window_with_absorbing_states(absorbing_targets):
                 assert batch.target_reward[i, k] == expected_reward
             if k < 3 and inside:
                 assert batch.actions[i, k] == (t + k) % 3
+            # The termination head's target: the step into index 4 ended the game.
+            assert batch.terminal[i, k] == (t + k == 4)
         assert batch.target_policy[i, 0].sum() == 1
 
 
@@ -91,6 +93,7 @@ def test_truncated_game_masks_values_past_the_cut():
     t = batch.observation[:, 0].astype(int)
     k = np.arange(5)
     np.testing.assert_array_equal(batch.value_mask, (t[:, None] + k < 3).astype(np.float32))
+    assert not batch.terminal.any()  # cut by a time limit: no step ended the episode
 
 
 def test_capacity_evicts_oldest_whole_games():

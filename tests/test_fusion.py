@@ -122,3 +122,30 @@ def test_network_search_uses_the_current_weights():
         want = net.eval().initial_inference(torch.as_tensor(obs)).policy_logits.numpy()
     assert not np.allclose(first.prior_logits, second.prior_logits)
     np.testing.assert_allclose(second.prior_logits, want, rtol=1e-4, atol=1e-4)
+
+
+def test_network_search_backs_values_up_through_the_termination_head():
+    torch.manual_seed(0)
+    net = MuZeroNetwork((5,), 4, NetworkConfig(backbone="mlp", termination_head=True)).eval()
+    obs = np.random.default_rng(0).normal(size=(3, 5)).astype(np.float32)
+    with torch.no_grad():  # a head that is sure some steps end the episode and others do not
+        last = net.termination_net[-1]
+        last.weight.normal_(0.0, 3.0)
+        hidden = net.initial_inference(torch.as_tensor(obs)).hidden.repeat_interleave(4, dim=0)
+        after = net.dynamics(hidden, torch.arange(4).repeat(3))[0]
+        last.bias.fill_(0.0)
+        logits = net.termination(after)
+        last.weight.mul_(10.0 / logits.std())
+        last.bias.fill_(-float(net.termination(after).median()))
+    config = SearchConfig(algorithm="gumbel", num_simulations=4, max_num_considered_actions=4)
+    search = NetworkSearch(net, config, 0.9, two_player=False)
+    result = search.run(obs, np.ones((3, 4), bool), np.random.default_rng(0), add_noise=False)
+    with torch.inference_mode():
+        root = net.initial_inference(torch.as_tensor(obs))
+        hidden = root.hidden.repeat_interleave(4, dim=0)
+        step = net.recurrent_inference(hidden, torch.arange(4).repeat(3))
+    continuation = step.continuation.view(3, 4).numpy()
+    assert continuation.min() < 0.2 and continuation.max() > 0.8
+    q = (step.reward + 0.9 * step.continuation * step.value).view(3, 4).numpy()
+    assert (result.visit_counts == 1).all()  # 4 simulations, 4 considered actions: one each
+    np.testing.assert_allclose(result.q_values, q, rtol=1e-4, atol=1e-5)

@@ -15,6 +15,7 @@ from muzero.learner import (
     make_optimizer,
     negative_cosine_similarity,
     scale_gradient,
+    termination_loss,
     unrolled_loss,
 )
 from muzero.networks import MuZeroNetwork, ScalarHead
@@ -329,3 +330,77 @@ def test_target_network_refreshes_every_interval():
     twin.load_state_dict(network.state_dict())
     expected = unrolled_loss(twin, close_value_targets(learner.target_network, batch), config)
     assert learner.train_step(batch)["value_loss"] == pytest.approx(expected.value, rel=1e-5)
+
+
+# --- termination head -----------------------------------------------------------------------------
+
+
+def termination_setup(pos_weight: float = 1.0):
+    network = MuZeroNetwork((2, 3, 3), 9, NetworkConfig(backbone="mlp", termination_head=True))
+    batch = real_batch()
+    batch.terminal = np.zeros((8, K + 1), np.float32)
+    batch.terminal[0, 2] = 1  # sample 0 ends on its second unrolled step
+    batch.policy_mask[0, 2:] = 0
+    config = TrainingConfig(num_unroll_steps=K, termination_pos_weight=pos_weight)
+    return network, batch, config
+
+
+def test_termination_loss_golden_values():
+    network, batch, config = termination_setup(pos_weight=4.0)
+    with torch.no_grad():
+        hidden = network.representation(torch.as_tensor(batch.observation))
+        unrolled = []
+        for k in range(K):
+            hidden, _ = network.dynamics(hidden, torch.as_tensor(batch.actions[:, k]))
+            unrolled.append(hidden)
+        loss = termination_loss(network, torch.stack(unrolled), batch, config)
+        logits = network.termination(torch.stack(unrolled).flatten(0, 1)).view(K, 8)
+    # The head starts at P(end) = 1% everywhere: zero weights, bias logit(0.01).
+    assert torch.allclose(logits, torch.full_like(logits, np.log(0.01 / 0.99)))
+    u = np.log(0.01 / 0.99) + np.log(4.0)  # the logit the loss sees
+    bce_end = -4.0 * np.log(1 / (1 + np.exp(-u)))  # w * -log sigmoid(u)
+    bce_on = -np.log(1 - 1 / (1 + np.exp(-u)))
+    assert loss[1, 0] == pytest.approx(bce_end, rel=1e-5)  # step 2 of sample 0 ended the game
+    assert loss[0, 0] == pytest.approx(bce_on, rel=1e-5)
+    assert torch.all(loss[2:, 0] == 0)  # absorbing states past the end: masked
+    assert torch.allclose(loss[:, 1:], torch.full_like(loss[:, 1:], bce_on))
+
+
+def test_termination_head_reads_out_the_probability_whatever_the_pos_weight():
+    # One free logit fitted to targets ending 1 step in 10: the log w the loss adds undoes the
+    # pos_weight's odds, so sigmoid(logit) comes out at 0.1 for every w.
+    target = torch.zeros(1000)
+    target[::10] = 1
+    for w in (1.0, 10.0, 100.0):
+        logit = torch.zeros((), requires_grad=True)
+        optimizer = torch.optim.SGD([logit], lr=0.5)
+        for _ in range(500):
+            loss = nn.functional.binary_cross_entropy_with_logits(
+                (logit + np.log(w)).expand(1000), target, pos_weight=torch.tensor(w)
+            )
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+        assert float(torch.sigmoid(logit)) == pytest.approx(0.1, abs=0.005)
+
+
+def test_termination_training_learns_which_step_ends():
+    network, batch, config = termination_setup(pos_weight=10.0)
+    learner = Learner(network, dataclasses.replace(config, learning_rate=0.01))
+    first = learner.train_step(batch)["termination_loss"]
+    for _ in range(100):
+        last = learner.train_step(batch)["termination_loss"]
+    assert last < 0.2 * first
+    with torch.no_grad():
+        hidden = network.representation(torch.as_tensor(batch.observation[:1]))
+        for k in range(2):
+            out = network.recurrent_inference(hidden, torch.as_tensor(batch.actions[:1, k]))
+            hidden = out.hidden
+    assert float(out.continuation[0]) < 0.5  # the step that ended sample 0
+
+
+def test_termination_head_needs_terminal_targets():
+    network, batch, config = termination_setup()
+    batch.terminal = None
+    with pytest.raises(ValueError, match="terminal"):
+        unrolled_loss(network, batch, config)

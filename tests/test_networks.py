@@ -200,3 +200,31 @@ def test_per_action_dynamics_output_needs_an_mlp_dynamics():
     config = NetworkConfig(channels=8, num_blocks=1, dynamics_output="per_action")
     with pytest.raises(ValueError, match="dynamics_output.*'resnet'"):
         MuZeroNetwork((2, 3, 3), 9, config)
+
+
+@pytest.mark.parametrize("backbone", ["mlp", "resnet"])
+def test_termination_head_gives_a_continuation_after_each_step(backbone):
+    import math
+
+    config = NetworkConfig(backbone=backbone, termination_head=True, channels=8, num_blocks=1)
+    network = MuZeroNetwork((2, 3, 3), 9, config).eval()
+    observation = torch.zeros(4, 2, 3, 3)
+    root = network.initial_inference(observation)
+    assert root.continuation is None  # nothing ended before the root
+    step = network.recurrent_inference(root.hidden, torch.arange(4))
+    assert step.continuation.shape == (4,)
+    # Untrained, the head says P(end) = 1%, not 1/2, whatever the state.
+    torch.testing.assert_close(step.continuation, torch.full((4,), 0.99))
+    assert network.termination(step.hidden).shape == (4,)
+    assert math.isclose(
+        float(network.termination(step.hidden)[0]), math.log(0.01 / 0.99), rel_tol=1e-6
+    )
+    plain = MuZeroNetwork((2, 3, 3), 9, NetworkConfig(backbone=backbone))
+    assert (
+        plain.recurrent_inference(
+            plain.initial_inference(observation).hidden, torch.arange(4)
+        ).continuation
+        is None
+    )
+    with pytest.raises(ValueError, match="termination_head"):
+        plain.termination(step.hidden)

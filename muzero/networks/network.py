@@ -29,6 +29,9 @@ class NetworkOutput(NamedTuple):
     policy_logits: torch.Tensor  # [B, A]
     value_logits: torch.Tensor  # [B, value_head.size]
     reward_logits: torch.Tensor  # [B, reward_head.size] (zeros at the root)
+    # [B] 1 - P(the step into this state ended the episode), from the termination head; None
+    # without one (and at the root)
+    continuation: torch.Tensor | None = None
 
 
 def scale_hidden_state(s: torch.Tensor) -> torch.Tensor:
@@ -186,6 +189,9 @@ class MuZeroNetwork(nn.Module):
         for net, head in ((self.value_net, self.value_head), (self.reward_net, self.reward_head)):
             if head.kind == "categorical":
                 zero_last_linear(net)
+        self.termination_net = None
+        if config.termination_head:
+            self._build_termination(config)
         self.projector = self.projection_predictor = None
         if config.projection_size > 0:
             self._build_projection(config)
@@ -283,6 +289,20 @@ class MuZeroNetwork(nn.Module):
             c.channels, c.head_channels, area, c.hidden_size, self.value_head.size
         )
 
+    def _build_termination(self, c: NetworkConfig) -> None:
+        if self.backbone in ("mlp", "conv"):
+            self.termination_net = _mlp([c.hidden_size, c.hidden_size, 1])
+        else:
+            height, width = self.latent_shape[1:]
+            self.termination_net = _ConvHead(
+                c.channels, c.head_channels, height * width, c.hidden_size, 1
+            )
+        # Start at P(end) = 1%, about one step in a MinAtar episode, not at 1/2: a continuation
+        # of 1/2 would halve every searched child's value against the unsearched ones.
+        last = [m for m in self.termination_net.modules() if isinstance(m, nn.Linear)][-1]
+        nn.init.zeros_(last.weight)
+        nn.init.constant_(last.bias, math.log(0.01 / 0.99))
+
     def _build_projection(self, c: NetworkConfig) -> None:
         # EfficientZero's SimSiam heads (FIDELITY E1): a 3-layer projector with batch norm,
         # then a 2-layer predictor on the online branch only.
@@ -334,6 +354,12 @@ class MuZeroNetwork(nn.Module):
         next_hidden = scale_hidden_state(y)
         return next_hidden, self.reward_net(next_hidden)
 
+    def termination(self, hidden: torch.Tensor) -> torch.Tensor:
+        """Logits [B] of P(the step into hidden [B, *latent] ended the episode)."""
+        if self.termination_net is None:
+            raise ValueError("this network has no termination head: set network.termination_head")
+        return self.termination_net(hidden).squeeze(-1)
+
     def prediction(self, hidden: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """f: hidden [B, *latent] -> (policy logits [B, A], value logits [B, V])."""
         return self.policy_net(hidden), self.value_net(hidden)
@@ -367,6 +393,9 @@ class MuZeroNetwork(nn.Module):
         """g then f on hidden states [B, *latent] and actions [B]."""
         next_hidden, reward_logits = self.dynamics(hidden, action)
         policy_logits, value_logits = self.prediction(next_hidden)
+        continuation = None
+        if self.termination_net is not None:
+            continuation = torch.sigmoid(-self.termination(next_hidden))
         return NetworkOutput(
             hidden=next_hidden,
             value=self.value_head.to_scalar(value_logits),
@@ -374,4 +403,5 @@ class MuZeroNetwork(nn.Module):
             policy_logits=policy_logits,
             value_logits=value_logits,
             reward_logits=reward_logits,
+            continuation=continuation,
         )

@@ -40,6 +40,9 @@ class Batch:
     index: np.ndarray  # [B] int64 flat position indices, for priority updates
     # [B, K+1] float32: 0 where u_{t+k} lies past the cut of a truncated record (unknown, not 0)
     reward_mask: np.ndarray | None = None
+    # [B, K+1] float32: 1 at the first absorbing state of a terminated game (the step into t+k
+    # ended it), else 0; the termination head's target, on the steps where policy_mask or it is 1
+    terminal: np.ndarray | None = None
     # [B, K, *obs_shape] observations at t+1..t+K, for the consistency loss (else None); real
     # where policy_mask[:, 1:] is 1
     next_observation: np.ndarray | None = None
@@ -269,9 +272,10 @@ class ReplayBuffer:
         last = len(self) - 1
         pos = np.minimum(index[:, None] + k[None, :], last)  # [B, K+1]
         terminated = self._terminated.view[index][:, None]
+        terminal = terminated & (k[None, :] == steps_left)
         # Absorbing states past a terminated game's end that get value and reward losses.
         if self.config.absorbing_targets == "first":
-            absorbing = terminated & (k[None, :] == steps_left)
+            absorbing = terminal
         else:
             absorbing = terminated & ~inside
 
@@ -318,6 +322,7 @@ class ReplayBuffer:
             weight=weight,
             index=index.astype(np.int64),
             reward_mask=(reward_inside | absorbing).astype(np.float32),
+            terminal=terminal.astype(np.float32),
             next_observation=next_observation,
             **bootstrap,
         )
