@@ -109,9 +109,10 @@ def termination_loss(
     cross-entropy against batch.terminal at the real steps and the step that ended the game.
 
     Steps that end the game weigh `termination_pos_weight` w. The loss sees the head's logit
-    plus log w, whose optimum is the logit of P(end) times w / (1 - P(end)) (the odds of a
-    w-weighted positive): so the head itself converges to the logit of P(end), the probability
-    the search needs, while each batch's few deaths pull as hard as w times as many would.
+    plus log w. A w-weighted cross-entropy is minimised where that logit is log(w P / (1 - P)),
+    P = P(end), so the head's own logit converges to log(P / (1 - P)), the calibrated
+    probability the search needs, while each batch's few deaths pull as hard as w times as many.
+    On a residual tower the head's batch norm sees all K steps at once (pooled statistics).
     """
     if batch.terminal is None:
         raise ValueError("network.termination_head needs batches with `terminal` targets")
