@@ -34,7 +34,7 @@ import numpy as np
 import torch
 from benchlib import print_result, read_last_segments
 from probe_fatal_actions import ModelScorer, action_aucs, pair_wins, step_outcomes
-from q_spread import one_step_q
+from q_spread import one_step, step_q
 
 from muzero.networks import MuZeroNetwork
 from muzero.runtime import configure_torch
@@ -98,27 +98,17 @@ def score_q(q: np.ndarray, fatal: np.ndarray, reward: np.ndarray) -> dict[str, f
     }
 
 
-def continuation(network: MuZeroNetwork, observation: np.ndarray) -> np.ndarray:
-    """The termination head's 1 - P(end) [N, A] after each action from observations [N, *obs]."""
-    num_actions = network.num_actions
-    with torch.inference_mode():
-        hidden = network.representation(torch.as_tensor(observation))
-        hidden = hidden.repeat_interleave(num_actions, dim=0)
-        actions = torch.arange(num_actions).repeat(len(observation))
-        step = network.recurrent_inference(hidden, actions)
-    return step.continuation.view(-1, num_actions).numpy()
-
-
 def probe(network: MuZeroNetwork, labels: dict[str, np.ndarray]) -> dict[str, float | None]:
     """`score_q` of the network's one-step Q on the labelled states (in eval mode); with a
     termination head also `end_auc` (`fatal_auc` of its continuation alone) and its mean
     P(end) after fatal and after safe moves."""
     network.eval()
-    _, q = one_step_q(network, labels["observation"], float(labels["discount"]))
-    scores = score_q(q, labels["fatal"], labels["reward"])
-    if network.termination_net is not None:
-        fatal = labels["fatal"]
-        keep = continuation(network, labels["observation"])
+    _, step = one_step(network, labels["observation"])
+    num_actions = network.num_actions
+    fatal = labels["fatal"]
+    scores = score_q(step_q(step, float(labels["discount"]), num_actions), fatal, labels["reward"])
+    if step.continuation is not None:
+        keep = step.continuation.view(-1, num_actions).numpy()  # [N, A] 1 - P(end)
         _, end_auc = action_aucs(fatal, keep)
         scores["end_auc"] = None if end_auc is None else round(end_auc, 4)
         scores["p_end_fatal"] = round(float(1 - keep[fatal].mean()), 4) if fatal.any() else None

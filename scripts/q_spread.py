@@ -28,27 +28,40 @@ from benchlib import print_result, read_last_segments
 import muzero
 from muzero.checkpoint import CheckpointError
 from muzero.networks import MuZeroNetwork
+from muzero.networks.network import NetworkOutput
 from muzero.replay.foxglove import policy_entropy
 from muzero.replay.records import GameRecord
 from muzero.runtime import configure_torch
 from muzero.search.tree import masked_log_softmax
 
 
-def one_step_q(
-    network: MuZeroNetwork, observation: np.ndarray, discount: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """(f's policy logits [N, A], one-step Q [N, A]) of observations [N, *obs_shape]:
-    Q = r + discount * c * v(g(s, a)), c the termination head's continuation (1 without)."""
+def one_step(
+    network: MuZeroNetwork, observation: np.ndarray
+) -> tuple[NetworkOutput, NetworkOutput]:
+    """h+f on observations [N, *obs_shape] (outputs [N]), then g+f for every action from each
+    (outputs [N * A], state-major: row i * A + a is action a from state i)."""
     num_actions = network.num_actions
     with torch.inference_mode():
         root = network.initial_inference(torch.as_tensor(observation))
         n = observation.shape[0]
         hidden = root.hidden.repeat_interleave(num_actions, dim=0)  # [N * A, *latent]
         step = network.recurrent_inference(hidden, torch.arange(num_actions).repeat(n))
-        # A termination head's continuation scales the next value, as the search does.
-        value = step.value if step.continuation is None else step.continuation * step.value
-        q = (step.reward + discount * value).view(n, num_actions)
-    return root.policy_logits.numpy(), q.numpy()
+    return root, step
+
+
+def step_q(step: NetworkOutput, discount: float, num_actions: int) -> np.ndarray:
+    """One-step Q [N, A] = r + discount * c * v(g(s, a)) from `one_step`'s outputs [N * A], c the
+    termination head's continuation (1 without), as the search backs values up."""
+    value = step.value if step.continuation is None else step.continuation * step.value
+    return (step.reward + discount * value).view(-1, num_actions).numpy()
+
+
+def one_step_q(
+    network: MuZeroNetwork, observation: np.ndarray, discount: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(f's policy logits [N, A], one-step Q [N, A]) of observations [N, *obs_shape]."""
+    root, step = one_step(network, observation)
+    return root.policy_logits.numpy(), step_q(step, discount, network.num_actions)
 
 
 def q_spread(
