@@ -22,7 +22,12 @@ import numpy as np
 import torch
 
 import games
-from muzero.checkpoint import CheckpointError, checkpoint_config, load_checkpoint
+from muzero.checkpoint import (
+    CheckpointError,
+    checkpoint_config,
+    evaluation_state,
+    load_checkpoint,
+)
 from muzero.config import ConfigError, RunConfig, SearchConfig, from_dict, to_dict
 from muzero.environment import build_network, make_game, observation_encoder
 from muzero.inference import NetworkSearch
@@ -85,6 +90,7 @@ class Agent:
         self.step = int(step)
         self.path = path
         self.two_player = probe.num_players == 2
+        self.averaged = False  # whether the weights are the run's average (training.ema_decay)
         self.search = NetworkSearch(
             network, config.search, config.game.discount, self.two_player, config.device
         )
@@ -184,7 +190,11 @@ class Agent:
 
 
 def agent_from_payload(
-    payload: dict[str, Any], game: str | None = None, seed: int = 0, **search_overrides: Any
+    payload: dict[str, Any],
+    game: str | None = None,
+    seed: int = 0,
+    averaged: bool = True,
+    **search_overrides: Any,
 ) -> Agent:
     """Build an Agent from a loaded checkpoint payload (see `load_agent`)."""
     path = payload.get("path")
@@ -209,7 +219,8 @@ def agent_from_payload(
             f"{path}: saved for observations {list(obs_shape)} and {num_actions} actions, but its "
             f"config builds {list(probe.observation_shape)} and {probe.num_actions}"
         )
-    missing, unexpected, mismatched = _state_dict_diff(network, payload["model"])
+    weights = evaluation_state(payload, averaged)
+    missing, unexpected, mismatched = _state_dict_diff(network, weights)
     if missing or unexpected or mismatched:
         parts = []
         if mismatched:
@@ -222,8 +233,10 @@ def agent_from_payload(
             f"{path}: its weights do not fit the network its config describes "
             f"({config.network.backbone}): {'; '.join(parts)}"
         )
-    network.load_state_dict(payload["model"])
-    return Agent(network, config, probe, payload.get("step", 0), path, seed)
+    network.load_state_dict(weights)
+    agent = Agent(network, config, probe, payload.get("step", 0), path, seed)
+    agent.averaged = weights is not payload["model"]
+    return agent
 
 
 def _state_dict_diff(
@@ -242,12 +255,20 @@ def _state_dict_diff(
 
 
 def load_agent(
-    checkpoint_path: str | Path, game: str | None = None, seed: int = 0, **search_overrides: Any
+    checkpoint_path: str | Path,
+    game: str | None = None,
+    seed: int = 0,
+    averaged: bool = True,
+    **search_overrides: Any,
 ) -> Agent:
     """Load a checkpoint file (or a run / checkpoints directory: its latest) as an Agent.
 
     `search_overrides` replace fields of the checkpoint's search config, e.g.
-    `num_simulations=200`. `game`, when given, must match the checkpoint's game. A damaged file,
-    a newer format, another game or weights of another network shape raise CheckpointError.
+    `num_simulations=200`. `game`, when given, must match the checkpoint's game. The agent plays
+    the averaged weights where the run kept them (`training.ema_decay`), unless `averaged` is
+    False: then the live weights self-play used. A damaged file, a newer format, another game or
+    weights of another network shape raise CheckpointError.
     """
-    return agent_from_payload(load_checkpoint(checkpoint_path), game, seed, **search_overrides)
+    return agent_from_payload(
+        load_checkpoint(checkpoint_path), game, seed, averaged, **search_overrides
+    )

@@ -43,9 +43,11 @@ def save_checkpoint(
     num_actions: int,
     update_latest: bool = True,
     target: dict | None = None,
+    average: dict | None = None,
 ) -> Path:
     """Write `checkpoint-<step>.pt` atomically and (by default) point `latest` at it; `target`
-    is the learner's theta^- (`Learner.target_state`), where it has one."""
+    is the learner's theta^- (`Learner.target_state`) and `average` its averaged weights
+    (`WeightAverage.state_dict`), where it has them."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / f"checkpoint-{step:08d}.pt"
@@ -61,6 +63,8 @@ def save_checkpoint(
     }
     if target is not None:
         payload["target"] = target
+    if average is not None:
+        payload["average"] = average
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
     torch.save(payload, tmp)
     os.replace(tmp, path)
@@ -113,6 +117,14 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
         )
     payload["path"] = str(path)
     return payload
+
+
+def evaluation_state(payload: dict[str, Any], averaged: bool = True) -> dict[str, torch.Tensor]:
+    """The weights to evaluate: the averaged ones where the checkpoint has them (and `averaged`),
+    else the live weights that self-play used."""
+    if averaged and payload.get("average"):
+        return payload["average"]["model"]
+    return payload["model"]
 
 
 def checkpoint_config(payload: dict[str, Any]) -> RunConfig:

@@ -41,12 +41,14 @@ def _evaluate(args: argparse.Namespace) -> int:
     from muzero.runtime import configure_torch
 
     configure_torch()
-    agent = load_agent(args.checkpoint, seed=args.seed)
+    agent = load_agent(args.checkpoint, seed=args.seed, averaged=not args.live_weights)
     if not agent.two_player:
         return _evaluate_episodes(agent, args)
     me = SearchPlayer(agent.search, agent.name, args.num_simulations)
     if _is_checkpoint(args.opponent):
-        other = load_agent(args.opponent, game=agent.game, seed=args.seed)
+        other = load_agent(
+            args.opponent, game=agent.game, seed=args.seed, averaged=not args.live_weights
+        )
         name = other.name if other.name != agent.name else f"{args.opponent} (opponent)"
         opponent = SearchPlayer(other.search, name, args.opponent_simulations)
     else:
@@ -56,9 +58,22 @@ def _evaluate(args: argparse.Namespace) -> int:
             raise ConfigError(f"--opponent: {e}") from None
     result = evaluate_seats(me, opponent, agent.game, args.games, args.seed)
     if args.json:
-        print(json.dumps({"checkpoint": agent.path, "step": agent.step, **result.as_dict()}))
+        print(
+            json.dumps(
+                {
+                    "checkpoint": agent.path,
+                    "step": agent.step,
+                    "averaged": agent.averaged,
+                    **result.as_dict(),
+                }
+            )
+        )
     else:
-        print(f"{agent.path} (step {agent.step}), {args.games} games per seat, seed {args.seed}")
+        weights = ", averaged weights" if agent.averaged else ""
+        print(
+            f"{agent.path} (step {agent.step}{weights}), {args.games} games per seat, "
+            f"seed {args.seed}"
+        )
         print(result.table())
     return 0
 
@@ -76,6 +91,8 @@ def _evaluate_episodes(agent, args: argparse.Namespace) -> int:
     )
     summary = return_summary(returns, np.random.default_rng(args.seed))
     mode = "raw policy (no search)" if args.raw_policy else "search"
+    if agent.averaged:
+        mode += ", averaged weights"
     if args.json:
         print(json.dumps({"checkpoint": agent.path, "step": agent.step, "mode": mode, **summary}))
     else:
@@ -374,6 +391,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.add_argument(
         "--raw-policy", action="store_true", help="single-agent games: act on f's policy, no search"
+    )
+    ev.add_argument(
+        "--live-weights",
+        action="store_true",
+        help="play the weights self-play used, not the run's average (training.ema_decay)",
     )
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--json", action="store_true", help="one JSON object instead of the table")

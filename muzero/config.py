@@ -25,8 +25,14 @@ class ConfigError(ValueError):
     """A configuration file or override is invalid; the message names the key and the source."""
 
 
-def _range(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> dict:
-    return {"lo": lo, "hi": hi, "lo_open": lo_open}
+def _range(
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+) -> dict:
+    return {"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open}
 
 
 @dataclass(frozen=True)
@@ -226,6 +232,10 @@ class TrainingConfig:
     # between g's unrolled states and h of the real observations, through network's projector.
     # 0 (the MuZero paper) skips it.
     consistency_loss_weight: float = field(default=0.0, metadata=_range(0.0))
+    # Polyak averaging for evaluation: the learner also keeps an exponential moving average of
+    # the weights (muzero.averaging), saved in each checkpoint, and evaluation plays with it;
+    # self-play keeps the live weights. A decay d averages over about 1 / (1 - d) steps. 0: off.
+    ema_decay: float = field(default=0.0, metadata=_range(0.0, 1.0, hi_open=True))
     # Learner steps between copies of the network into the target network theta^- that closes
     # value targets under replay.value_bootstrap = "target" (EfficientZero: 200; 1: the current
     # network). Unused otherwise.
@@ -330,13 +340,14 @@ def _check_range(value: Any, meta: typing.Mapping, key: str, source: str) -> Non
     if lo is None and hi is None:
         return
     too_low = lo is not None and (value <= lo if meta.get("lo_open") else value < lo)
-    too_high = hi is not None and value > hi
+    too_high = hi is not None and (value >= hi if meta.get("hi_open") else value > hi)
     if too_low or too_high:
         left = "(" if meta.get("lo_open") else "["
+        right = ")" if meta.get("hi_open") else "]"
         lo_s = "-inf" if lo is None else f"{lo:g}"
         hi_s = "inf" if hi is None else f"{hi:g}"
         raise ConfigError(
-            f"{source}: {key} = {value!r} is out of range; allowed {left}{lo_s}, {hi_s}]"
+            f"{source}: {key} = {value!r} is out of range; allowed {left}{lo_s}, {hi_s}{right}"
         )
 
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from muzero.averaging import WeightAverage
 from muzero.config import TrainingConfig
 from muzero.networks import MuZeroNetwork
 from muzero.replay.buffer import Batch, ReplayBuffer
@@ -319,6 +320,8 @@ class Learner:
         # `target_update_interval` steps from then on.
         self.target_network: MuZeroNetwork | None = None
         self._target_step = 0
+        # The weights that evaluation plays with, where `training.ema_decay` asks for them.
+        self.average = WeightAverage(network, config.ema_decay) if config.ema_decay > 0 else None
 
     def _target(self) -> MuZeroNetwork:
         """The target network, refreshed from the network when it is due."""
@@ -365,6 +368,8 @@ class Learner:
         if self.config.max_grad_norm > 0:
             torch.nn.utils.clip_grad_norm_(self.network.parameters(), self.config.max_grad_norm)
         self.optimizer.step()
+        if self.average is not None:
+            self.average.update(self.network)
         self.step += 1
         self.last_priority = loss.priority
         return {

@@ -16,6 +16,7 @@ reproducible from the seed.
 from __future__ import annotations
 
 import contextlib
+import copy
 import json
 import multiprocessing as mp
 import os
@@ -259,6 +260,7 @@ class TrainingSession:
         self.losses: dict[str, float] = {}
         self.last_evaluation: dict[str, float] = {}
         self._evaluation = None
+        self._averaged_network: torch.nn.Module | None = None
         self.games_seen = 0
         self.frames = 0  # environment steps received (sampleable positions; x frame_skip for ALE)
         self._frame_factor = config.game.frame_skip if config.game.name.startswith("ALE/") else 1
@@ -286,6 +288,11 @@ class TrainingSession:
             self.learner.step = int(payload["step"])
             if payload.get("target") and self.config.replay.value_bootstrap == "target":
                 self.learner.load_target_state(payload["target"])
+            if self.learner.average is not None:
+                if payload.get("average"):
+                    self.learner.average.load_state_dict(payload["average"])
+                else:  # averaging switched on at resume: it starts from the saved weights
+                    self.learner.average.update(self.network)
         records, warnings = load_directory(self.paths.replay)
         for w in warnings:
             print(f"warning: {w}", file=sys.stderr)
@@ -309,6 +316,7 @@ class TrainingSession:
             self.probe.observation_shape,
             self.probe.num_actions,
             target=self.learner.target_state(),
+            average=self.learner.average.state_dict() if self.learner.average else None,
         )
 
     def add_games(self, records) -> None:
@@ -340,9 +348,10 @@ class TrainingSession:
         if self.probe.num_players == 1:
             self._evaluate_episodes()
             return
+        network = self._evaluation_network()
         if self._evaluation is None:
             self._evaluation = NetworkSearch(
-                self.network,
+                network,
                 self.config.search,
                 self.config.game.discount,
                 two_player=True,
@@ -361,16 +370,27 @@ class TrainingSession:
             self.learner.step, {**self.last_evaluation, "eval_opponent_games": e.games}
         )
 
+    def _evaluation_network(self) -> torch.nn.Module:
+        """The network evaluation plays: the live one, or a copy holding the averaged weights."""
+        average = self.learner.average
+        if average is None:
+            return self.network
+        if self._averaged_network is None:
+            self._averaged_network = copy.deepcopy(self.network)
+        self._averaged_network.load_state_dict(average.state)
+        return self._averaged_network
+
     def _evaluate_episodes(self) -> None:
         """Single-agent games: mean return of `evaluation.games` greedy episodes."""
         e = self.config.evaluation
+        network = self._evaluation_network()
         if self._evaluation is None:
             # At most 32 games in lockstep; more episodes run as those finish.
             game = make_game(
                 self.config, min(e.games, 32), seed=self.config.seed + 10_000, evaluation=True
             )
             search = NetworkSearch(
-                self.network, self.config.search, self.config.game.discount, two_player=False,
+                network, self.config.search, self.config.game.discount, two_player=False,
                 device=self.config.device,
             )  # fmt: skip
             self._evaluation = (game, None, search)

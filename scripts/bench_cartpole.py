@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from benchlib import checkpoints_with_times, print_result, train_for
 
-from muzero.checkpoint import load_checkpoint
+from muzero.checkpoint import evaluation_state, load_checkpoint
 from muzero.config import load_config
 from muzero.environment import build_network, make_game
 from muzero.evaluate import evaluate_episodes
@@ -51,7 +51,7 @@ def score_checkpoint(path: Path, config, episodes: int, seed: int, full: bool) -
     them reach the cap (stopping at the first that does not)."""
     payload = load_checkpoint(path)
     network, _ = build_network(config)
-    network.load_state_dict(payload["model"])
+    network.load_state_dict(evaluation_state(payload))
     search = NetworkSearch(network, config.search, config.game.discount, two_player=False)
     game = make_game(config, num_envs=episodes, seed=seed, evaluation=True)
     rng = np.random.default_rng(seed)

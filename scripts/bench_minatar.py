@@ -5,7 +5,8 @@ action set of 6) with `muzero train` (asynchronous) for `--minutes`, then reads 
 metrics: each logged self-play return (the mean of the episodes finished since the previous
 log line, acting with search and temperature as in training) becomes one curve point with the
 frames received so far and the wall time. The last checkpoint then plays `--episodes` greedy
-episodes for `final_mean_return`.
+episodes for `final_mean_return`: with its averaged weights where the run kept them
+(`training.ema_decay`), and then with its live weights for `final_live_mean_return`.
 
 Baselines (MinAtar paper, Young & Tian 2019, DQN at 5M frames, read off its plot): Breakout ~10,
 Asterix ~17, Freeway ~50, Seaquest ~20, Space Invaders ~44. Uniform random play, measured here
@@ -25,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from benchlib import print_result, train_for
 
-from muzero.checkpoint import latest_checkpoint, load_checkpoint
+from muzero.checkpoint import evaluation_state, latest_checkpoint, load_checkpoint
 from muzero.config import load_config
 from muzero.environment import build_network, make_game
 from muzero.evaluate import evaluate_episodes
@@ -116,13 +117,20 @@ def main() -> None:
     plot(points, args.game, png)
     config = load_config(run_dir / "config.toml")
     payload = load_checkpoint(latest_checkpoint(run_dir / "checkpoints"))
-    network, _ = build_network(config)
-    network.load_state_dict(payload["model"])
-    search = NetworkSearch(network, config.search, config.game.discount, two_player=False)
-    game = make_game(
-        config, num_envs=min(args.episodes, 16), seed=config.seed + 777, evaluation=True
-    )
-    returns = evaluate_episodes(search, game, args.episodes, np.random.default_rng(config.seed))
+
+    def greedy_returns(weights: dict) -> np.ndarray:
+        network, _ = build_network(config)
+        network.load_state_dict(weights)
+        search = NetworkSearch(network, config.search, config.game.discount, two_player=False)
+        game = make_game(
+            config, num_envs=min(args.episodes, 16), seed=config.seed + 777, evaluation=True
+        )
+        return evaluate_episodes(search, game, args.episodes, np.random.default_rng(config.seed))
+
+    # The averaged weights where the run kept them (training.ema_decay), and the live ones
+    # beside them on the same episode seeds.
+    returns = greedy_returns(evaluation_state(payload))
+    live = greedy_returns(payload["model"]) if payload.get("average") else None
     train = [p for p in points if "return" in p]
     last = train[-10:]
     result = {
@@ -133,6 +141,15 @@ def main() -> None:
         "final_step": int(payload["step"]),
         "final_mean_return": float(returns.mean()),
         "final_return_std": float(returns.std()),
+        "final_averaged": live is not None,
+        **(
+            {
+                "final_live_mean_return": float(live.mean()),
+                "final_live_return_std": float(live.std()),
+            }
+            if live is not None
+            else {}
+        ),
         "final_selfplay_return": float(np.mean([p["return"] for p in last])) if last else None,
         "dqn_5m_frames": DQN_5M[args.game],
         "png": str(png),

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from benchlib import checkpoints_with_times, print_result, train_for
 
-from muzero.checkpoint import load_checkpoint
+from muzero.checkpoint import evaluation_state, load_checkpoint
 from muzero.config import load_config
 from muzero.environment import build_network
 from muzero.evaluate import evaluate_both_seats, tictactoe_optimal_move_rate
@@ -39,7 +39,7 @@ def score_checkpoint(path: Path, config, games_per_seat: int, seed: int) -> dict
     """Perfect-player and random-player results and the optimal-move rate of one checkpoint."""
     payload = load_checkpoint(path)
     network, _ = build_network(config)
-    network.load_state_dict(payload["model"])
+    network.load_state_dict(evaluation_state(payload))
     search = NetworkSearch(network, config.search, config.game.discount, two_player=True)
     rng = np.random.default_rng(seed)
     out = {"step": int(payload["step"])}
