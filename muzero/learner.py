@@ -62,6 +62,11 @@ class LossOutput:
     termination: float = 0.0
 
 
+def _has_termination_head(network: MuZeroNetwork) -> bool:
+    """Whether the network has a termination head (test doubles may lack the attribute)."""
+    return getattr(network, "termination_net", None) is not None
+
+
 def _has_batch_norm(network: MuZeroNetwork) -> bool:
     """Whether f (the policy and value nets, else the whole module) holds batch norm; the
     projector's does not count, as it never sees f's stacked call."""
@@ -195,7 +200,7 @@ def unrolled_loss(
         consistency = (step_scale[1:] * per_step).sum(0)
     else:
         consistency = torch.zeros_like(value_loss)
-    if getattr(network, "termination_net", None) is not None and num_unroll > 0:
+    if _has_termination_head(network) and num_unroll > 0:
         per_step = termination_loss(network, torch.stack(hiddens[1:]), batch, config, device)
         termination = (step_scale[1:] * per_step).sum(0)
     else:
@@ -384,7 +389,7 @@ class Learner:
             ),
             **(
                 {"termination_loss": loss.termination}
-                if getattr(self.network, "termination_net", None) is not None
+                if _has_termination_head(self.network)
                 else {}
             ),
             "lr": lr,
