@@ -78,6 +78,7 @@ class Agent:
         step: int = 0,
         path: str | None = None,
         seed: int = 0,
+        averaged: bool = False,
     ) -> None:
         """Wrap a network; `config` gives the game, discount and search settings, `probe` (a
         one-copy game from `make_game`, built when not given) the shapes and the encoder."""
@@ -90,7 +91,7 @@ class Agent:
         self.step = int(step)
         self.path = path
         self.two_player = probe.num_players == 2
-        self.averaged = False  # whether the weights are the run's average (training.ema_decay)
+        self.averaged = averaged  # whether the weights are the run's average (training.ema_decay)
         self.search = NetworkSearch(
             network, config.search, config.game.discount, self.two_player, config.device
         )
@@ -234,9 +235,9 @@ def agent_from_payload(
             f"({config.network.backbone}): {'; '.join(parts)}"
         )
     network.load_state_dict(weights)
-    agent = Agent(network, config, probe, payload.get("step", 0), path, seed)
-    agent.averaged = weights is not payload["model"]
-    return agent
+    return Agent(
+        network, config, probe, payload.get("step", 0), path, seed, weights is not payload["model"]
+    )
 
 
 def _state_dict_diff(
