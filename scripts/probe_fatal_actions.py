@@ -3,7 +3,8 @@
 Plays `--episodes` episodes with the checkpoint (greedy on f's policy by default, `--act search`
 for its search, `--act q` for the model's one-step Q). At every state it steps a copy of the game
 (without sticky actions) once per action to find the actions that end the episode at once
-("fatal"). Where a state has both fatal and safe actions, it compares the model's one-step
+("fatal"). Freeway's episodes end only at its time limit, so there a move is fatal when a car hits
+the chicken in that frame and sends it back to the bottom. Where a state has both fatal and safe actions, it compares the model's one-step
 Q(s, a) = r + discount * v(g(s, a)) of every fatal action with every safe one. Reported:
 
 - `q_auc`: the fraction of (fatal, safe) pairs where the fatal action's Q is lower (0.5 = the
@@ -49,13 +50,29 @@ import muzero
 from muzero.runtime import configure_torch
 
 
+def freeway_hit(before, after, game_action: int, reward: float) -> bool:
+    """Whether one step of a MinAtar Freeway game from `before` to `after` (its Env objects) with
+    `game_action` ended in a car sending the chicken back to the bottom (row 9)."""
+    # Where the move alone puts the chicken: a hit is a return to row 9 from anywhere else.
+    moved = before.pos
+    if before.move_timer == 0:
+        move = before.action_map[game_action]
+        moved = max(0, moved - 1) if move == "u" else min(9, moved + 1) if move == "d" else moved
+    return reward == 0 and moved != 9 and after.pos == 9
+
+
 def step_outcomes(env) -> tuple[np.ndarray, np.ndarray]:
-    """(reward [A], fatal [A] bool) of each action, by stepping copies of the MinAtar game once."""
+    """(reward [A], fatal [A] bool) of each action, by stepping copies of the MinAtar game once;
+    in Freeway a car's hit counts as fatal."""
     base = env.unwrapped
+    freeway = base.game.env_name == "freeway"
     reward = np.zeros(len(base.action_set), np.float64)
     fatal = np.zeros(len(base.action_set), bool)
     for a, game_action in enumerate(base.action_set):
-        reward[a], fatal[a] = copy.deepcopy(base.game.env).act(game_action)
+        game = copy.deepcopy(base.game.env)
+        reward[a], fatal[a] = game.act(game_action)
+        if freeway:
+            fatal[a] |= freeway_hit(base.game.env, game, game_action, reward[a])
     return reward, fatal
 
 

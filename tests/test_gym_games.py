@@ -163,6 +163,36 @@ def test_fatal_action_probe_finds_the_move_into_an_enemy():
     assert reward.tolist() == [0, 1, 0, 0, 0, 0] and not fatal.any()
 
 
+def test_fatal_action_probe_counts_freeway_hits():
+    """scripts/probe_fatal_actions.py: in Freeway the move into a car's square is the fatal one."""
+    import sys
+    from pathlib import Path
+
+    import gymnasium
+    import minatar.gym
+
+    sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
+    from probe_fatal_actions import step_outcomes
+
+    minatar.gym.register_envs()
+    env = gymnasium.make("MinAtar/Freeway-v0", sticky_action_prob=0.0)
+    env.reset(seed=0)
+    game = env.unwrapped.game.env
+    # [x, row, timer, speed]: every car waits 5 frames; one sits in the chicken's column.
+    game.cars = [[0, row, 5, 5] for row in range(1, 9)]
+    game.cars[7] = [4, 8, 5, 5]  # row 8, just above the chicken at the bottom (row 9)
+    game.pos, game.move_timer = 9, 0
+    _, fatal = step_outcomes(env)
+    assert fatal.tolist() == [False, False, True, False, False, False]  # only 'u' (2) is hit
+    assert game.pos == 9 and game.cars[7] == [4, 8, 5, 5]  # copies only
+    game.pos = 7  # 'd' steps into the car; 'u' to row 6 is clear
+    _, fatal = step_outcomes(env)
+    assert fatal.tolist() == [False, False, False, False, True, False]
+    game.move_timer = 2  # the chicken cannot move this frame: no move reaches the car
+    _, fatal = step_outcomes(env)
+    assert not fatal.any()
+
+
 def test_fatal_action_probe_by_action_golden_values():
     import sys
     from pathlib import Path
