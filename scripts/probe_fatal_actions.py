@@ -4,8 +4,9 @@ Plays `--episodes` episodes with the checkpoint (greedy on f's policy by default
 for its search, `--act q` for the model's one-step Q). At every state it steps a copy of the game
 (without sticky actions) once per action to find the actions that end the episode at once
 ("fatal"). Freeway's episodes end only at its time limit, so there a move is fatal when a car hits
-the chicken in that frame and sends it back to the bottom. Where a state has both fatal and safe actions, it compares the model's one-step
-Q(s, a) = r + discount * v(g(s, a)) of every fatal action with every safe one. Reported:
+the chicken in that frame and sends it back to the bottom. Where a state has both fatal and safe
+actions, it compares the model's one-step Q(s, a) = r + discount * v(g(s, a)) of every fatal
+action with every safe one. Reported:
 
 - `q_auc`: the fraction of (fatal, safe) pairs where the fatal action's Q is lower (0.5 = the
   model cannot tell them apart; 1 = it always can);
