@@ -134,8 +134,10 @@ def test_life_loss_terminal_continues_the_game():
     assert done.all() and not game.truncated().any()
 
 
-def test_fatal_action_probe_finds_the_move_into_an_enemy():
-    """scripts/probe_fatal_actions.py: stepping copies of the game finds exactly the fatal moves."""
+def _fatal_probe_env(name: str):
+    """(scripts/probe_fatal_actions.py as a module, a reset MinAtar env `name` without sticky
+    actions) for the probe's tests."""
+    import importlib
     import sys
     from pathlib import Path
 
@@ -143,11 +145,17 @@ def test_fatal_action_probe_finds_the_move_into_an_enemy():
     import minatar.gym
 
     sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
-    from probe_fatal_actions import pair_wins, step_outcomes
-
+    probe = importlib.import_module("probe_fatal_actions")
     minatar.gym.register_envs()
-    env = gymnasium.make("MinAtar/Asterix-v0", sticky_action_prob=0.0)
+    env = gymnasium.make(name, sticky_action_prob=0.0)
     env.reset(seed=0)
+    return probe, env
+
+
+def test_fatal_action_probe_finds_the_move_into_an_enemy():
+    """scripts/probe_fatal_actions.py: stepping copies of the game finds exactly the fatal moves."""
+    probe, env = _fatal_probe_env("MinAtar/Asterix-v0")
+    step_outcomes, pair_wins = probe.step_outcomes, probe.pair_wins
     game = env.unwrapped.game.env
     game.entities = [None] * 8
     game.entities[4] = [4, 5, True, False]  # an enemy just left of the player at (5, 5)
@@ -165,18 +173,8 @@ def test_fatal_action_probe_finds_the_move_into_an_enemy():
 
 def test_fatal_action_probe_counts_freeway_hits():
     """scripts/probe_fatal_actions.py: in Freeway the move into a car's square is the fatal one."""
-    import sys
-    from pathlib import Path
-
-    import gymnasium
-    import minatar.gym
-
-    sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
-    from probe_fatal_actions import step_outcomes
-
-    minatar.gym.register_envs()
-    env = gymnasium.make("MinAtar/Freeway-v0", sticky_action_prob=0.0)
-    env.reset(seed=0)
+    probe, env = _fatal_probe_env("MinAtar/Freeway-v0")
+    step_outcomes = probe.step_outcomes
     game = env.unwrapped.game.env
     # [x, row, timer, speed]: every car waits 5 frames; one sits in the chicken's column.
     game.cars = [[0, row, 5, 5] for row in range(1, 9)]
