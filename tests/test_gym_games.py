@@ -1,10 +1,15 @@
 """Single-agent gymnasium adapters: VectorGame semantics, truncation, Atari preprocessing."""
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import games
 from games.gym_env import EnvSlot, GymnasiumGame
+
+sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
 
 
 def test_cartpole_semantics_frozen_reset_and_truncation():
@@ -134,28 +139,22 @@ def test_life_loss_terminal_continues_the_game():
     assert done.all() and not game.truncated().any()
 
 
-def _fatal_probe_env(name: str):
-    """(scripts/probe_fatal_actions.py as a module, a reset MinAtar env `name` without sticky
-    actions) for the probe's tests."""
-    import importlib
-    import sys
-    from pathlib import Path
-
+def _minatar_env(name: str):
+    """A reset MinAtar env `name` without sticky actions, for the fatal-action probe's tests."""
     import gymnasium
     import minatar.gym
 
-    sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
-    probe = importlib.import_module("probe_fatal_actions")
     minatar.gym.register_envs()
     env = gymnasium.make(name, sticky_action_prob=0.0)
     env.reset(seed=0)
-    return probe, env
+    return env
 
 
 def test_fatal_action_probe_finds_the_move_into_an_enemy():
     """scripts/probe_fatal_actions.py: stepping copies of the game finds exactly the fatal moves."""
-    probe, env = _fatal_probe_env("MinAtar/Asterix-v0")
-    step_outcomes, pair_wins = probe.step_outcomes, probe.pair_wins
+    from probe_fatal_actions import pair_wins, step_outcomes
+
+    env = _minatar_env("MinAtar/Asterix-v0")
     game = env.unwrapped.game.env
     game.entities = [None] * 8
     game.entities[4] = [4, 5, True, False]  # an enemy just left of the player at (5, 5)
@@ -173,8 +172,9 @@ def test_fatal_action_probe_finds_the_move_into_an_enemy():
 
 def test_fatal_action_probe_counts_freeway_hits():
     """scripts/probe_fatal_actions.py: in Freeway the move into a car's square is the fatal one."""
-    probe, env = _fatal_probe_env("MinAtar/Freeway-v0")
-    step_outcomes = probe.step_outcomes
+    from probe_fatal_actions import step_outcomes
+
+    env = _minatar_env("MinAtar/Freeway-v0")
     game = env.unwrapped.game.env
     # [x, row, timer, speed]: every car waits 5 frames; one sits in the chicken's column.
     game.cars = [[0, row, 5, 5] for row in range(1, 9)]
@@ -192,10 +192,6 @@ def test_fatal_action_probe_counts_freeway_hits():
 
 
 def test_fatal_action_probe_by_action_golden_values():
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
     from probe_fatal_actions import by_action
 
     fatal = [np.array([True, False, False]), np.array([True, True, False])]
@@ -209,10 +205,6 @@ def test_fatal_action_probe_by_action_golden_values():
 
 def test_fatal_action_probe_reference_scores_golden_values():
     """The state-blind reference (prior_auc), the per-action AUC and the Q by outcome."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
     from probe_fatal_actions import auc_by_action, by_outcome, prior_auc, rank_auc
 
     assert rank_auc(np.array([0.0, 1.0]), np.array([1.0, 2.0])) == 0.875  # 3 wins and a tie of 4
@@ -239,10 +231,6 @@ def test_fatal_action_probe_reference_scores_golden_values():
 def test_offline_q_probe_scores_golden_values():
     """scripts/offline_q_probe.py: the choice-point AUC, the pooled per-action AUC and the mean
     Q of fatal, rewarded and other moves."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
     from offline_q_probe import score_q
 
     q = np.array([[0.0, 1.0], [1.0, 4.0], [2.0, 3.0]])
@@ -264,12 +252,7 @@ def test_offline_q_probe_scores_golden_values():
 def test_probe_scores_a_saved_dqn_as_its_q(tmp_path):
     """probe_fatal_actions.py --dqn: a network saved by bench_dqn_minatar.py --save is scored by
     its own Q-values, for both acting and the fatal-move comparison."""
-    import sys
-    from pathlib import Path
-
     import torch
-
-    sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
     from bench_dqn_minatar import QNetwork, to_planes
     from probe_fatal_actions import DQNScorer
 
