@@ -336,6 +336,7 @@ def test_target_network_refreshes_every_interval():
 
 
 def termination_setup(pos_weight: float = 1.0):
+    torch.manual_seed(0)
     network = MuZeroNetwork((2, 3, 3), 9, NetworkConfig(backbone="mlp", termination_head=True))
     batch = real_batch()
     batch.terminal = np.zeros((8, K + 1), np.float32)
@@ -388,7 +389,9 @@ def test_termination_training_learns_which_step_ends():
     network, batch, config = termination_setup(pos_weight=10.0)
     learner = Learner(network, dataclasses.replace(config, learning_rate=0.01))
     first = learner.train_step(batch)["termination_loss"]
-    for _ in range(100):
+    # Adam at lr 0.01 on one batch is noisy: after 100 steps 9 of 40 unseeded inits missed the
+    # bounds below, after 300 steps 1 of 40.
+    for _ in range(300):
         last = learner.train_step(batch)["termination_loss"]
     assert last < 0.2 * first
     with torch.no_grad():
