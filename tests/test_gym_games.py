@@ -267,3 +267,51 @@ def test_probe_scores_a_saved_dqn_as_its_q(tmp_path):
         want = net(torch.from_numpy(to_planes(observation)).float()[None])[0].numpy()
     np.testing.assert_allclose(q, want, rtol=1e-6)
     np.testing.assert_array_equal(logits, q)
+
+
+def test_seaquest_probe_sees_which_shots_pay():
+    """scripts/probe_seaquest.py: firing pays only when the sub faces an enemy in its row and
+    can shoot; the game itself is not stepped."""
+    from probe_seaquest import fire_pays
+
+    env = _minatar_env("MinAtar/Seaquest-v0")
+    game = env.unwrapped.game.env
+    game.sub_x, game.sub_y, game.sub_or = 5, 3, False  # row 3, facing left
+    game.e_fish = [[1, 3, True, 5]]  # [x, row, moving right, move timer]: 4 columns to the left
+    assert fire_pays(game, horizon=10)
+    assert not fire_pays(game, horizon=3)  # the shot needs 4 frames to reach it
+    assert game.e_fish == [[1, 3, True, 5]] and game.f_bullets == []  # copies only
+    game.sub_or = True  # facing away from it
+    assert not fire_pays(game, horizon=10)
+    game.sub_or, game.shot_timer = False, 5  # reloading: 'fire' does nothing
+    assert not fire_pays(game, horizon=10)
+
+
+def test_seaquest_probe_end_causes_and_fire_summary_golden_values():
+    from probe_seaquest import end_cause, fire_summary
+
+    env = _minatar_env("MinAtar/Seaquest-v0")
+    game = env.unwrapped.game.env
+    assert end_cause(game, truncated=True) == "truncated"
+    game.terminal = True
+    assert end_cause(game, truncated=False) == "surfaced"  # reset leaves the sub at row 0
+    game.sub_y, game.oxygen = 4, 0
+    assert end_cause(game, truncated=False) == "oxygen"
+    game.oxygen = 120
+    assert end_cause(game, truncated=False) == "hit"
+    out = fire_summary(
+        np.array([True, False, False, True]),
+        np.array([True, False, True, False]),
+        np.array([0.5, 0.1, 0.2, 0.3]),
+    )
+    assert out == {
+        "ready_states": 4,
+        "shootable": 2,
+        "fire_rate_shootable": 0.5,
+        "fire_rate_other": 0.5,
+        "q_fire_gain_shootable": 0.4,
+        "q_fire_gain_other": 0.15,
+        "fire_q_auc": 1.0,  # both shootable gains above both others
+    }
+    none = fire_summary(np.array([False]), np.array([False]), np.array([0.0]))
+    assert none["fire_rate_shootable"] is None and none["fire_q_auc"] is None
