@@ -77,9 +77,12 @@ class BoardVectorGame(VectorGame, Protocol):
 class ObservationEncoder:
     """Turns one raw environment observation into the network's input for one game.
 
-    The base class is stateless: it accepts an already encoded observation as is and passes a raw
-    one through `encode_fn`. Games whose input needs history (frame stacks) subclass it and keep
-    that history until `reset()`.
+    The base class is stateless: it passes a raw observation through `encode_fn` and accepts an
+    already encoded one as is. Where the environment's own shape `raw_shape` is given, an
+    observation of that shape is always encoded, even when the network's shape is the same:
+    MinAtar Seaquest's [10, 10, 10] frames are H, W, C from the environment and C, H, W for the
+    network, so the shape alone cannot tell them apart. Games whose input needs history (frame
+    stacks) subclass it and keep that history until `reset()`.
     """
 
     def __init__(
@@ -87,11 +90,18 @@ class ObservationEncoder:
         observation_shape: tuple[int, ...],
         encode_fn: Callable[[np.ndarray], np.ndarray] | None = None,
         game: str = "",
+        raw_shape: tuple[int, ...] | None = None,
     ) -> None:
-        """Encode raw observations with `encode_fn` into `observation_shape`."""
+        """Encode raw observations (of shape `raw_shape`, where known) with `encode_fn` into
+        `observation_shape`."""
         self.observation_shape = tuple(observation_shape)
         self.encode_fn = encode_fn
         self.game = game
+        self.raw_shape = None if raw_shape is None else tuple(raw_shape)
+
+    def is_raw(self, raw: np.ndarray) -> bool:
+        """Whether `raw` has the environment's own shape, so that it must be encoded."""
+        return self.encode_fn is not None and raw.shape == self.raw_shape
 
     def reset(self) -> None:
         """Forget any history: a new episode starts."""
@@ -102,7 +112,7 @@ class ObservationEncoder:
     def encode(self, raw: np.ndarray) -> np.ndarray:
         """Return the network input [*observation_shape] for one raw or encoded observation."""
         raw = np.asarray(raw)
-        if raw.shape == self.observation_shape:
+        if raw.shape == self.observation_shape and not self.is_raw(raw):
             return raw
         if self.encode_fn is not None:
             try:

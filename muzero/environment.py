@@ -72,7 +72,10 @@ class HistoryEncoder(ObservationEncoder):
     def __init__(self, probe: Any, stack: int, game: str) -> None:
         """Read the frame processing and shapes from a one-copy `probe` of the game."""
         inner = probe.game if isinstance(probe, FrameStack) else probe
-        super().__init__(tuple(probe.observation_shape), inner.slots[0].process, game)
+        slot = inner.slots[0]
+        space = getattr(slot.env, "observation_space", None)
+        raw_shape = getattr(space, "shape", None)
+        super().__init__(tuple(probe.observation_shape), slot.process, game, raw_shape)
         self.frame_shape = tuple(inner.observation_shape)
         self.stack = stack
         self._dtype = inner.observation_dtype
@@ -95,7 +98,8 @@ class HistoryEncoder(ObservationEncoder):
         raw = np.asarray(raw)
         if self._history is None:
             return super().encode(raw)
-        frame = raw if raw.shape == self.frame_shape else np.asarray(self.encode_fn(raw))
+        is_frame = raw.shape == self.frame_shape and not self.is_raw(raw)
+        frame = raw if is_frame else np.asarray(self.encode_fn(raw))
         if frame.shape != self.frame_shape:
             raise ValueError(
                 f"{self.game}: an observation of shape {raw.shape} is neither the environment's "

@@ -295,3 +295,28 @@ def test_agent_history_matches_the_training_frame_stack(tmp_path):
     agent.reset()
     first = agent.encoder.encode(np.moveaxis(game.frame()[0], 0, -1))
     assert first[: 4 * 2].sum() == 0 and first[-3:].sum() == 0, "a new episode has no history"
+
+
+@pytest.mark.parametrize("stack", [1, 4])
+def test_agent_transposes_seaquest_frames_whose_shape_is_the_networks(tmp_path, stack):
+    """MinAtar Seaquest's raw frames are [10, 10, 10] H, W, C, the network's input C, H, W: the
+    agent must still encode them, not take them for encoded ones."""
+    import gymnasium
+    import minatar.gym
+
+    minatar.gym.register_envs()
+    agent = load_agent(
+        gym_checkpoint(tmp_path, "minatar_seaquest.toml", [f"game.stack_frames={stack}"])
+    )
+    env = gymnasium.make("MinAtar/Seaquest-v0")
+    raw, _ = env.reset(seed=0)
+    raw, *_ = env.step(4)  # down: the sub leaves the surface, so the frame is not symmetric
+    frame = np.moveaxis(np.asarray(raw), -1, 0)
+    assert not np.array_equal(frame, np.asarray(raw))
+    encoded = agent.encoder.encode(raw)
+    newest = encoded[10 * (stack - 1) : 10 * stack]  # stacks hold the oldest frame first
+    assert np.array_equal(newest, frame)
+    if stack == 1:  # the search sees the frame the game adapter gives self-play
+        legal = np.ones((1, agent.num_actions), bool)
+        searched = agent.analyse(raw)
+        assert np.allclose(searched.prior, agent.analyse_batch(frame[None], legal)[0].prior)
