@@ -208,6 +208,27 @@ def by_action(fatal: list[np.ndarray], q: list[np.ndarray]) -> dict[str, list[fl
     }
 
 
+def choose_action(
+    scorer: ModelScorer | DQNScorer, act: str, logits: np.ndarray, q: np.ndarray
+) -> int:
+    """The acting policy's move at the frame last scored: the search's (`act` "search"), or the
+    argmax of f's policy logits [A] ("raw") or of the one-step Q [A] ("q")."""
+    if act == "search":
+        return scorer.search_action()
+    return int(np.argmax(logits if act == "raw" else q))
+
+
+def result_header(checkpoint: str, step: int | None, act: str, returns: list[float]) -> dict:
+    """The first keys of a probe's JSON result: what was played and its mean return."""
+    return {
+        "checkpoint": checkpoint,
+        "step": step,
+        "act": act,
+        "episodes": len(returns),
+        "mean_return": float(np.mean(returns)),
+    }
+
+
 def main() -> None:
     """Parse arguments, play the episodes and print the probe's figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -250,10 +271,7 @@ def main() -> None:
             all_fatal.append(fatal)
             all_reward.append(reward_now)
             all_q.append(np.asarray(q, np.float64))
-            if args.act == "search":
-                action = scorer.search_action()
-            else:
-                action = int(np.argmax(logits if args.act == "raw" else q))
+            action = choose_action(scorer, args.act, logits, q)
             scorer.record_action(action)
             if fatal.any() and not fatal.all():
                 fatal_choices += int(fatal[action])
@@ -267,11 +285,7 @@ def main() -> None:
         returns.append(episode_return)
         print(f"episode {episode}: return {episode_return:g}, {steps} steps so far", flush=True)
     result = {
-        "checkpoint": args.checkpoint,
-        "step": scorer.step,
-        "act": args.act,
-        "episodes": args.episodes,
-        "mean_return": float(np.mean(returns)),
+        **result_header(args.checkpoint, scorer.step, args.act, returns),
         "steps": steps,
         "choice_points": len(point_fatal),
         "fatal_choices": fatal_choices,

@@ -35,7 +35,7 @@ from collections import Counter
 
 import numpy as np
 from benchlib import print_result
-from probe_fatal_actions import ModelScorer, rank_auc
+from probe_fatal_actions import ModelScorer, choose_action, rank_auc, result_header
 
 from muzero.runtime import configure_torch
 
@@ -127,10 +127,7 @@ def main() -> None:
         while not done:
             game = base.game.env
             logits, q = scorer.scores(np.asarray(observation))
-            if args.act == "search":
-                action = scorer.search_action()
-            else:
-                action = int(np.argmax(logits if args.act == "raw" else q))
+            action = choose_action(scorer, args.act, logits, q)
             scorer.record_action(action)
             # Enemies keep to rows 1-8, so a shot from the surface never hits.
             if game.shot_timer == 0 and game.sub_y > 0:
@@ -155,11 +152,7 @@ def main() -> None:
         lengths.append(length)
         print(f"episode {episode}: return {episode_return:g}, {length} steps", flush=True)
     result = {
-        "checkpoint": args.checkpoint,
-        "step": scorer.step,
-        "act": args.act,
-        "episodes": args.episodes,
-        "mean_return": float(np.mean(returns)),
+        **result_header(args.checkpoint, scorer.step, args.act, returns),
         "mean_length": float(np.mean(lengths)),
         "end_causes": dict(ends),
         "divers_per_episode": divers / args.episodes,
