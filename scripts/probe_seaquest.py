@@ -120,12 +120,12 @@ def main() -> None:
     shootable, fired, gain = [], [], []
     ends: Counter[str] = Counter()
     returns, lengths, divers, surfacings = [], [], 0, 0
+    game = base.game.env  # MinAtar steps and resets this one Env in place
     for episode in range(args.episodes):
         observation, _ = env.reset(seed=args.seed + episode)
         scorer.reset()
         done, episode_return, length = False, 0.0, 0
         while not done:
-            game = base.game.env
             logits, q = scorer.scores(np.asarray(observation))
             action = choose_action(scorer, args.act, logits, q)
             scorer.record_action(action)
@@ -138,7 +138,6 @@ def main() -> None:
             actions[action] += 1
             count_before, surface_before = game.diver_count, game.surface
             observation, reward, terminated, truncated, _ = env.step(action)
-            game = base.game.env
             # A refill takes one diver away; a pick-up adds one.
             refilled = game.surface and not surface_before and not game.terminal
             surfacings += int(refilled)
@@ -147,7 +146,7 @@ def main() -> None:
             length += 1
             truncated = truncated or length >= max_moves
             done = terminated or truncated
-        ends[end_cause(base.game.env, truncated)] += 1
+        ends[end_cause(game, truncated)] += 1
         returns.append(episode_return)
         lengths.append(length)
         print(f"episode {episode}: return {episode_return:g}, {length} steps", flush=True)
