@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 import pytest
+from mcap.data_stream import RecordBuilder
 from mcap.reader import make_reader
-from mcap.records import Chunk
+from mcap.records import Channel, Chunk, Message
 from mcap.stream_reader import StreamReader
 
 from muzero.replay import store
@@ -457,6 +458,45 @@ def test_damaged_middle_keeps_games_before_the_damage(tmp_path: Path) -> None:
         result = read_games(path)
         assert [g.game_id for g in result.games] == [g.game_id for g in games[:3]], start
         assert any(f"{path}: damaged at byte {ends[2]}" in p for p in result.problems), start
+
+
+def _chunk(records: list[Any], tail: bytes = b"") -> Chunk:
+    """An uncompressed chunk without a CRC holding `records`, then the raw bytes `tail`."""
+    builder = RecordBuilder()
+    for record in records:
+        record.write(builder)
+    data = builder.end() + tail
+    return Chunk(
+        message_start_time=0,
+        message_end_time=0,
+        uncompressed_size=len(data),
+        uncompressed_crc=0,
+        compression="",
+        data=data,
+    )
+
+
+def test_chunk_walk_decodes_only_arrays_and_game_messages(tmp_path: Path) -> None:
+    """Messages on other channels are skipped undecoded; a record past the chunk is damage."""
+    step = Channel(id=1, topic="/step", message_encoding="json", metadata={}, schema_id=0)
+    game = Channel(id=2, topic="/game", message_encoding="json", metadata={}, schema_id=0)
+    # Neither message would decode as a game summary: reading them would record a problem.
+    junk = Message(channel_id=1, log_time=0, data=b"not json", publish_time=0, sequence=0)
+    unknown = Message(channel_id=7, log_time=0, data=b"{", publish_time=0, sequence=0)
+    scanner = store._Scanner(str(tmp_path / "x.mcap"))
+    games: list[GameRecord] = []
+    scanner._handle_chunk(_chunk([step, game, junk, unknown]), games)
+    assert scanner.topics == {1: "/step", 2: "/game"}
+    assert not games and not scanner.problems
+    bad = Message(channel_id=2, log_time=0, data=b"{}", publish_time=0, sequence=0)
+    scanner._handle_chunk(_chunk([bad]), games)
+    assert "skipped" in scanner.problems[0]  # a /game message is decoded and checked
+    overrun = bytes([0x05]) + (100).to_bytes(8, "little") + b"short"
+    with pytest.raises(ValueError, match="past its end"):
+        scanner._handle_chunk(_chunk([], tail=overrun), games)
+    headless = bytes([0x05]) + (3).to_bytes(8, "little") + b"abc"
+    with pytest.raises(ValueError, match="no room for its head"):
+        scanner._handle_chunk(_chunk([], tail=headless), games)
 
 
 _CHILD = r"""

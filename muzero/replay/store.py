@@ -72,19 +72,23 @@ core that way, ~10% with the light view, ~15% all-JSON).
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
 import re
+import struct
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import IO, Any
 
 import numpy as np
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile
+from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.stream_reader import StreamReader, get_chunk_data_stream
 from mcap.writer import LIBRARY_IDENTIFIER, MCAP0_MAGIC, CompressionType, IndexType, Writer
 
 from muzero.replay.foxglove import (
@@ -583,6 +587,14 @@ def _decode_block(data: bytes) -> tuple[str, int, int, dict[str, np.ndarray]]:
     return str(header["game_id"]), int(header["start"]), int(header["stop"]), arrays
 
 
+# A chunk's inner records: u8 opcode, u64 length, then the body. A message body starts with
+# u16 channel id, u32 sequence, u64 log time and u64 publish time, then its data.
+_RECORD_HEAD = struct.Struct("<BQ")
+_CHANNEL_ID = struct.Struct("<H")
+_MESSAGE_HEAD_BYTES = 22
+_READ_TOPICS = frozenset({"/arrays", "/game"})
+
+
 class _Scanner:
     """Streams MCAP records from one file, turning /arrays blocks and /game summaries into games.
 
@@ -624,8 +636,7 @@ class _Scanner:
         try:
             for record in reader.records:
                 if isinstance(record, Chunk):
-                    for inner in breakup_chunk(record, validate_crc=True):
-                        self._handle(inner, games)
+                    self._handle_chunk(record, games)
                 elif isinstance(record, Footer):
                     self.finished = True
                 else:
@@ -645,22 +656,53 @@ class _Scanner:
 
     def _handle(self, record: object, games: list[GameRecord]) -> None:
         if isinstance(record, Message):
-            topic = self.topics.get(record.channel_id)
-            if topic == "/arrays":
-                try:
-                    gid, start, stop, arrays = _decode_block(record.data)
-                except (ValueError, KeyError, TypeError) as e:
-                    self.problems.append(f"{self.path}: unreadable /arrays block skipped: {e}")
-                    return
-                self.pending.setdefault(gid, []).append((start, stop, arrays))
-            elif topic == "/game":
-                self._complete(record.data, games)
+            self._message(self.topics.get(record.channel_id), record.data, games)
         elif isinstance(record, Channel):
             self.topics[record.id] = record.topic
         elif isinstance(record, Header):
             self.header_seen = True
         elif isinstance(record, Metadata):
             self.metadata[record.name] = dict(record.metadata)
+
+    def _handle_chunk(self, chunk: Chunk, games: list[GameRecord]) -> None:
+        """Walk one chunk's records, decoding only channels and the messages read needs.
+
+        mcap's `breakup_chunk` builds a Message through five stream reads for every record;
+        the light /step view is one record per step that the reader never uses, and was 80%
+        of `read_games`' time on a MinAtar segment (cProfile). Here a skipped message costs
+        one unpack of its record head.
+        """
+        stream, size = get_chunk_data_stream(chunk, validate_crc=True)
+        data = stream.read(size)
+        offset = 0
+        while offset < size:
+            opcode, length = _RECORD_HEAD.unpack_from(data, offset)
+            body = offset + _RECORD_HEAD.size
+            end = body + length
+            if end > size:
+                raise ValueError(f"a record in the chunk runs {end - size} bytes past its end")
+            if opcode == Opcode.MESSAGE:
+                if length < _MESSAGE_HEAD_BYTES:
+                    raise ValueError(f"a message record of {length} bytes has no room for its head")
+                (channel_id,) = _CHANNEL_ID.unpack_from(data, body)
+                topic = self.topics.get(channel_id)
+                if topic in _READ_TOPICS:
+                    self._message(topic, data[body + _MESSAGE_HEAD_BYTES : end], games)
+            elif opcode == Opcode.CHANNEL:
+                channel = Channel.read(ReadDataStream(io.BytesIO(data[body:end])))
+                self.topics[channel.id] = channel.topic
+            offset = end
+
+    def _message(self, topic: str | None, data: bytes, games: list[GameRecord]) -> None:
+        if topic == "/arrays":
+            try:
+                gid, start, stop, arrays = _decode_block(data)
+            except (ValueError, KeyError, TypeError) as e:
+                self.problems.append(f"{self.path}: unreadable /arrays block skipped: {e}")
+                return
+            self.pending.setdefault(gid, []).append((start, stop, arrays))
+        elif topic == "/game":
+            self._complete(data, games)
 
     def _complete(self, data: bytes, games: list[GameRecord]) -> None:
         gid = "?"
