@@ -63,7 +63,12 @@ Sharing one chunk and flush among the games of a ``write_many`` halves both side
 tic-tac-toe: 205 -> 118 µs written and 110 -> 58 µs tailed per game, batches of 32 against
 one game per write (same machine, quiet, median of 3 runs over 4,096 random games).
 
-The reader never decodes ``/step``, yet pays mcap's ~2-3 µs to split each message out of its chunk.
+The reader walks each chunk itself and skips ``/step`` and ``/image`` messages after unpacking
+their record head: mcap's ``breakup_chunk`` built a message object for each. On 1,000 games
+(119k steps) of a MinAtar Seaquest run, ``scripts/bench_store.py --source``, CPU time, median
+of 3, 2-core AVX2 AMD EPYC, alone: read 22.4 -> 6.1 µs per step with the default views, and
+writing cost 57 µs per step, of which ``/image`` 32 and light ``/step`` 19 (6 without either).
+
 All-JSON costs 2.6x (tic-tac-toe) to 15x (MinAtar) the read time of ``/arrays``: 10k MinAtar games
 take ~31 s to load instead of ~2 s, so the arrays travel raw and ``/step`` stays a light view
 (``step_records="none"`` when self-play throughput matters: 600 tic-tac-toe games/s cost ~6% of a
