@@ -256,6 +256,10 @@ class EvaluationConfig:
     games: int = field(default=0, metadata=_range(0))  # per seat, or episodes; 0: no evaluation
     interval_steps: int = field(default=1000, metadata=_range(1))
     num_simulations: int = field(default=0, metadata=_range(0))  # 0: the search config's
+    # Single-agent games: in-training episodes are cut (truncated) after this many moves;
+    # 0: game.max_moves. A weak policy that neither scores nor dies otherwise plays every
+    # episode to the game's cap while the learner waits (MinAtar: 10,000 moves each).
+    max_moves: int = field(default=0, metadata=_range(0))
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import dataclasses
 import json
 import multiprocessing as mp
 import os
@@ -242,6 +243,14 @@ def resume_run(run_dir: Path, overrides: list[str] = ()) -> tuple[RunConfig, Run
     return config, paths
 
 
+def evaluation_game_config(config: RunConfig) -> RunConfig:
+    """`config` with game.max_moves lowered to evaluation.max_moves, where that is set and lower."""
+    cap, own = config.evaluation.max_moves, config.game.max_moves
+    if cap == 0 or 0 < own <= cap:
+        return config
+    return dataclasses.replace(config, game=dataclasses.replace(config.game, max_moves=cap))
+
+
 class TrainingSession:
     """The learner side of a run: network, optimizer, buffer, checkpoints, metrics."""
 
@@ -387,7 +396,10 @@ class TrainingSession:
         if self._evaluation is None:
             # At most 32 games in lockstep; more episodes run as those finish.
             game = make_game(
-                self.config, min(e.games, 32), seed=self.config.seed + 10_000, evaluation=True
+                evaluation_game_config(self.config),
+                min(e.games, 32),
+                seed=self.config.seed + 10_000,
+                evaluation=True,
             )
             search = NetworkSearch(
                 network, self.config.search, self.config.game.discount, two_player=False,
@@ -656,6 +668,11 @@ def config_warnings(config: RunConfig) -> list[str]:
             f"selfplay.temperature_schedule: self-play on {config.game.name} acts greedily after "
             f"move {selfplay.temperature_moves} of every episode (a board-game rule); set "
             "selfplay.temperature_schedule = [[0, 1.0]] to sample every move (FIDELITY 3.13)"
+        )
+    if config.evaluation.max_moves and not is_gym_id(config.game.name):
+        warnings.append(
+            f"evaluation.max_moves = {config.evaluation.max_moves} cuts single-agent episodes "
+            f"only; {config.game.name} is played against an opponent and ignores it"
         )
     return warnings
 

@@ -11,7 +11,7 @@ from muzero.environment import build_network, make_game
 from muzero.evaluate import evaluate_episodes
 from muzero.inference import NetworkSearch
 from muzero.replay.targets import n_step_values, ply_discount
-from muzero.train import run_training
+from muzero.train import config_warnings, evaluation_game_config, run_training
 
 CARTPOLE = Path(__file__).parent.parent / "configs" / "cartpole.toml"
 
@@ -35,6 +35,32 @@ def test_evaluate_episodes_returns_one_value_per_episode():
     game = make_game(config, 3, seed=0, evaluation=True)
     returns = evaluate_episodes(search, game, 5, np.random.default_rng(0))
     assert returns.shape == (5,) and (returns >= 1).all() and (returns <= 500).all()
+
+
+@pytest.mark.parametrize(
+    ("game_cap", "eval_cap", "want"), [(0, 0, 0), (0, 20, 20), (500, 20, 20), (10, 20, 10)]
+)
+def test_evaluation_max_moves_lowers_the_game_cap_only(game_cap, eval_cap, want):
+    """evaluation.max_moves cuts in-training episodes; it never lengthens the game's own cap."""
+    config = load_config(
+        CARTPOLE, [f"game.max_moves={game_cap}", f"evaluation.max_moves={eval_cap}"]
+    )
+    assert evaluation_game_config(config).game.max_moves == want
+    assert config.game.max_moves == game_cap  # the training game keeps its cap
+
+
+def test_evaluation_max_moves_truncates_episodes():
+    """Capped at 7 moves, no CartPole episode returns more than 7 (an untrained net can reach
+    500); the warning names the key when the game is played against an opponent instead."""
+    config = load_config(CARTPOLE, ["search.num_simulations=2", "evaluation.max_moves=7"])
+    network, _ = build_network(config)
+    search = NetworkSearch(network, config.search, config.game.discount, two_player=False)
+    game = make_game(evaluation_game_config(config), 3, seed=0, evaluation=True)
+    returns = evaluate_episodes(search, game, 4, np.random.default_rng(0))
+    assert returns.shape == (4,) and (returns <= 7).all() and (returns >= 1).all()
+    board = load_config(Path(CARTPOLE).parent / "tictactoe.toml", ["evaluation.max_moves=3"])
+    assert any("evaluation.max_moves" in w for w in config_warnings(board))
+    assert not any("evaluation.max_moves" in w for w in config_warnings(config))
 
 
 @pytest.mark.parametrize("bootstrap", ["search", "target"])
