@@ -80,6 +80,7 @@ def test_cartpole_sync_run_lowers_the_loss_and_evaluates(tmp_path, bootstrap):
             "evaluation.games=2",
             "evaluation.interval_steps=120",
             "evaluation.num_simulations=2",
+            "evaluation.max_moves=6",  # CartPole lasts 8-10 moves untrained: the cap must bind
         ],
     )
     run_dir = tmp_path / "run"
@@ -88,7 +89,8 @@ def test_cartpole_sync_run_lowers_the_loss_and_evaluates(tmp_path, bootstrap):
     metrics = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     losses = [m["loss"] for m in metrics if "loss" in m]
     assert np.mean(losses[-10:]) < 0.9 * np.mean(losses[:10])
-    assert any("eval_mean_return" in m for m in metrics)
+    evaluations = [m for m in metrics if "eval_mean_return" in m]
+    assert evaluations and all(m["eval_max_return"] <= 6 for m in evaluations)
     if bootstrap == "target":  # theta^- was made at the first step and refreshed at 50 and 100
         assert session.learner._target_step == 100
     else:
