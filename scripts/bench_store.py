@@ -98,10 +98,10 @@ def main() -> None:
     else:
         games = minatar_games(args.games, args.length)
     steps = sum(len(g.actions) for g in games)
+    images = {"auto": None, "on": True, "off": False}[args.images]
     result = {}
     with tempfile.TemporaryDirectory() as tmp:
         for view in ("none", "light", "full"):
-            images = {"auto": None, "on": True, "off": False}[args.images]
             times = [time_view(games, view, images, Path(tmp)) for _ in range(args.repeats)]
             write_us = statistics.median(w for w, _ in times) / steps * 1e6
             read_us = statistics.median(r for _, r in times) / steps * 1e6
