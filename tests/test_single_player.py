@@ -50,8 +50,9 @@ def test_evaluation_max_moves_lowers_the_game_cap_only(game_cap, eval_cap, want)
 
 
 def test_evaluation_max_moves_truncates_episodes():
-    """Capped at 7 moves, no CartPole episode returns more than 7 (an untrained net can reach
-    500); the warning names the key when the game is played against an opponent instead."""
+    """Capped at 7 moves, no CartPole episode returns more than 7 (uncapped, these untrained
+    episodes return 9-10); the warning names the key when the game is played against an
+    opponent instead."""
     config = load_config(CARTPOLE, ["search.num_simulations=2", "evaluation.max_moves=7"])
     network, _ = build_network(config)
     search = NetworkSearch(network, config.search, config.game.discount, two_player=False)
