@@ -48,7 +48,7 @@ from muzero.evaluate import evaluate_both_seats, evaluate_episodes
 from muzero.inference import NetworkSearch
 from muzero.learner import Learner, sample_batch
 from muzero.networks import MuZeroNetwork
-from muzero.replay.buffer import ReplayBuffer
+from muzero.replay.buffer import ReplayBuffer, effective_sample_fraction
 from muzero.replay.store import DirectoryTailer, GameWriter, load_directory
 from muzero.runtime import configure_torch
 from muzero.selfplay import SelfPlayActor
@@ -423,6 +423,8 @@ class TrainingSession:
         self.losses = self.learner.train_step(batch)
         if self.config.replay.prioritized:
             self.buffer.update_priorities(batch.index, self.learner.last_priority)
+            # How much of the batch the importance weights leave (Design: prioritized replay).
+            self.losses["replay_ess"] = effective_sample_fraction(batch.weight)
         if self.learner.step % t.checkpoint_interval == 0:
             self.save()
         self.maybe_evaluate()

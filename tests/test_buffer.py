@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from muzero.config import ReplayConfig
-from muzero.replay.buffer import ReplayBuffer
+from muzero.replay.buffer import ReplayBuffer, effective_sample_fraction
 from muzero.replay.records import GameRecord
 
 
@@ -114,6 +114,27 @@ def test_prioritized_sampling_follows_priorities():
     assert (batch.index == 3).mean() > 0.99
     # P(3) ~ 1 gives the smallest IS weight; weights are normalised by the batch maximum.
     assert batch.weight.max() == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    "weight, fraction",
+    [([1.0, 1.0, 1.0, 1.0], 1.0), ([1.0, 0.0, 0.0, 0.0], 0.25), ([1.0, 0.5], 0.9)],
+)
+def test_effective_sample_fraction_golden_values(weight, fraction):
+    # (sum w)^2 / (B sum w^2): [1, 0.5] gives 2.25 / 2.5.
+    assert effective_sample_fraction(np.array(weight)) == pytest.approx(fraction)
+
+
+def test_effective_sample_fraction_of_uniform_and_skewed_priorities():
+    rng = np.random.default_rng(0)
+    buffer = make_buffer(prioritized=True)
+    buffer.add(make_game(8))
+    buffer.update_priorities(np.arange(8), np.ones(8))
+    assert effective_sample_fraction(buffer.sample(64, 0, rng).weight) == pytest.approx(1.0)
+    # Priorities a hundred times apart (alpha = beta = 1): the rare low-priority draws get the
+    # large weights, and the batch keeps well under all of its samples.
+    buffer.update_priorities(np.arange(8), np.array([1e-2] * 4 + [1.0] * 4))
+    assert effective_sample_fraction(buffer.sample(4096, 0, rng).weight) < 0.5
 
 
 def test_empty_buffer_raises():

@@ -54,6 +54,13 @@ def test_sync_run_lowers_the_loss_and_writes_everything(tmp_path):
     assert load_config(run_dir / "config.toml") == session.config
 
 
+def test_prioritized_run_logs_the_effective_sample_fraction(tmp_path):
+    config = small_config("training.training_steps=10", "replay.prioritized=true")
+    run_training(config, tmp_path / "run", sync=True)
+    ess = [m["replay_ess"] for m in read_metrics(tmp_path / "run") if "replay_ess" in m]
+    assert ess and all(0.0 < f <= 1.0 for f in ess)
+
+
 def test_sync_run_is_reproducible(tmp_path):
     config = small_config("training.training_steps=30")
     a = run_training(config, tmp_path / "a", sync=True)

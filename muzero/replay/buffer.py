@@ -54,6 +54,13 @@ class Batch:
     bootstrap_observation: np.ndarray | None = None  # [B, K+1, *obs_shape]
 
 
+def effective_sample_fraction(weight: np.ndarray) -> float:
+    """Kish's effective sample size of importance weights `weight` [B], over B: 1 when all
+    weights are equal, 1/B when one sample carries the batch."""
+    w = np.asarray(weight, np.float64)
+    return float(w.sum() ** 2 / (w.size * np.square(w).sum()))
+
+
 class _Growable:
     """A numpy array with amortised appends and removal from the front.
 
