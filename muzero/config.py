@@ -179,6 +179,11 @@ class ReplayConfig:
     prioritized: bool = False
     priority_alpha: float = field(default=1.0, metadata=_range(0.0))
     priority_beta: float = field(default=1.0, metadata=_range(0.0))
+    # Anneal beta linearly from priority_beta at step 0 to priority_beta_final at this training
+    # step, then hold it (Schaul et al. 2016 anneal to 1 over training; EfficientZero 0.4 -> 1).
+    # 0: beta stays at priority_beta, as the MuZero paper's alpha = beta = 1 (FIDELITY 4.13).
+    priority_beta_anneal_steps: int = field(default=0, metadata=_range(0))
+    priority_beta_final: float = field(default=1.0, metadata=_range(0.0))
     # What an n-step value target bootstraps from at t + n: "search", the stored search value
     # at the root (the MuZero pseudocode), or "network", f's value there before the search, from
     # the network that played the move (Gumbel MuZero bootstraps from a value network: FIDELITY

@@ -231,14 +231,18 @@ def unrolled_loss(
     )
 
 
-def sample_batch(buffer: ReplayBuffer, config: TrainingConfig, rng: np.random.Generator) -> Batch:
-    """A batch of `config.batch_size` K-step windows with what the configured losses need."""
+def sample_batch(
+    buffer: ReplayBuffer, config: TrainingConfig, rng: np.random.Generator, step: int = 0
+) -> Batch:
+    """A batch of `config.batch_size` K-step windows with what the configured losses need, for
+    the learner at training step `step`."""
     return buffer.sample(
         config.batch_size,
         config.num_unroll_steps,
         rng,
         next_observations=config.consistency_loss_weight > 0,
         bootstrap_observations=buffer.config.value_bootstrap == "target",
+        step=step,
     )
 
 

@@ -419,7 +419,7 @@ class TrainingSession:
     def train_step(self) -> None:
         """Sample a batch, take one gradient step, checkpoint and log when due."""
         t = self.config.training
-        batch = sample_batch(self.buffer, t, self.rng)
+        batch = sample_batch(self.buffer, t, self.rng, self.learner.step)
         self.losses = self.learner.train_step(batch)
         if self.config.replay.prioritized:
             self.buffer.update_priorities(batch.index, self.learner.last_priority)

@@ -136,7 +136,7 @@ def train(args: argparse.Namespace) -> None:
     rng = np.random.default_rng(args.seed)
     history, start = [], time.perf_counter()
     for step in range(1, args.steps + 1):
-        batch = sample_batch(buffer, config.training, rng)
+        batch = sample_batch(buffer, config.training, rng, learner.step)
         losses = learner.train_step(batch)
         if buffer.config.prioritized:
             buffer.update_priorities(batch.index, learner.last_priority)

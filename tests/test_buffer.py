@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from muzero.config import ReplayConfig
-from muzero.replay.buffer import ReplayBuffer, effective_sample_fraction
+from muzero.replay.buffer import ReplayBuffer, effective_sample_fraction, priority_beta
 from muzero.replay.records import GameRecord
 
 
@@ -114,6 +114,40 @@ def test_prioritized_sampling_follows_priorities():
     assert (batch.index == 3).mean() > 0.99
     # P(3) ~ 1 gives the smallest IS weight; weights are normalised by the batch maximum.
     assert batch.weight.max() == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    "anneal_steps, step, beta",
+    [(0, 0, 0.4), (0, 10_000, 0.4), (1000, 0, 0.4), (1000, 500, 0.7), (1000, 1000, 1.0),
+     (1000, 5000, 1.0)],
+)  # fmt: skip
+def test_priority_beta_golden_values(anneal_steps, step, beta):
+    # EfficientZero's 0.4 -> 1: linear over the anneal steps, then held; 0 steps: constant.
+    config = ReplayConfig(
+        priority_beta=0.4, priority_beta_final=1.0, priority_beta_anneal_steps=anneal_steps
+    )
+    assert priority_beta(step, config) == pytest.approx(beta)
+
+
+@pytest.mark.parametrize("step, high_weight", [(0, 1.0), (500, 0.5), (1000, 0.25), (2000, 0.25)])
+def test_importance_weights_follow_the_annealed_beta(step, high_weight):
+    # Priorities [1, 1, 1, 4] (alpha 1): N P(i) = 4/7 and 16/7, so the high-priority position's
+    # weight over a low one's is (1/4)^beta, with beta 0 -> 1 over 1000 steps.
+    config = ReplayConfig(
+        capacity=1000,
+        td_steps=1,
+        prioritized=True,
+        priority_beta=0.0,
+        priority_beta_final=1.0,
+        priority_beta_anneal_steps=1000,
+    )
+    buffer = ReplayBuffer(config, (1,), np.float32, 3, discount=1.0, two_player=False)
+    buffer.add(make_game(4))
+    buffer.update_priorities(np.arange(4), np.array([1.0, 1.0, 1.0, 4.0]))
+    batch = buffer.sample(256, 0, np.random.default_rng(0), step=step)
+    assert set(batch.index) == {0, 1, 2, 3}
+    np.testing.assert_allclose(batch.weight[batch.index < 3], 1.0, rtol=1e-6)
+    np.testing.assert_allclose(batch.weight[batch.index == 3], high_weight, rtol=1e-6)
 
 
 @pytest.mark.parametrize(

@@ -54,6 +54,15 @@ class Batch:
     bootstrap_observation: np.ndarray | None = None  # [B, K+1, *obs_shape]
 
 
+def priority_beta(step: int, config: ReplayConfig) -> float:
+    """The importance-sampling exponent at training step `step`: priority_beta, annealed
+    linearly to priority_beta_final over priority_beta_anneal_steps, then held."""
+    if config.priority_beta_anneal_steps == 0:
+        return config.priority_beta
+    frac = min(step / config.priority_beta_anneal_steps, 1.0)
+    return config.priority_beta + frac * (config.priority_beta_final - config.priority_beta)
+
+
 def effective_sample_fraction(weight: np.ndarray) -> float:
     """Kish's effective sample size of importance weights `weight` [B], over B: 1 when all
     weights are equal, 1/B when one sample carries the batch."""
@@ -231,7 +240,7 @@ class ReplayBuffer:
                 array.drop_front(drop)
 
     def _sample_indices(
-        self, batch_size: int, rng: np.random.Generator
+        self, batch_size: int, rng: np.random.Generator, beta: float
     ) -> tuple[np.ndarray, np.ndarray]:
         n = len(self)
         if not self.config.prioritized:
@@ -248,7 +257,7 @@ class ReplayBuffer:
         index = rng.choice(n, size=batch_size, p=p)
         # N counts sampleable positions: P(i) = 0 on the others.
         count = int(self._sampleable.view.sum())
-        weight = (1.0 / (count * p[index])) ** self.config.priority_beta
+        weight = (1.0 / (count * p[index])) ** beta
         return index, (weight / weight.max()).astype(np.float32)
 
     def _observations(self, pos: np.ndarray) -> np.ndarray:
@@ -266,13 +275,15 @@ class ReplayBuffer:
         rng: np.random.Generator,
         next_observations: bool = False,
         bootstrap_observations: bool = False,
+        step: int = 0,
     ) -> Batch:
         """Sample B positions and gather their K-step windows with absorbing states past the end;
         `next_observations` also gathers the observations at t+1..t+K, `bootstrap_observations`
-        the observations that close each value target's window (with their reward sums)."""
+        the observations that close each value target's window (with their reward sums). `step`
+        (the learner's) sets the importance-sampling exponent when beta is annealed."""
         if len(self) == 0:
             raise ValueError("cannot sample from an empty replay buffer")
-        index, weight = self._sample_indices(batch_size, rng)
+        index, weight = self._sample_indices(batch_size, rng, priority_beta(step, self.config))
         k = np.arange(num_unroll_steps + 1)
         steps_left = self._steps_left.view[index][:, None]  # [B, 1]
         inside = k[None, :] < steps_left  # [B, K+1]: position t+k is a real state of the game
