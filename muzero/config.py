@@ -246,7 +246,8 @@ class TrainingConfig:
     # network). Unused otherwise.
     target_update_interval: int = field(default=200, metadata=_range(1))
     checkpoint_interval: int = field(default=100, metadata=_range(1))
-    # Training steps per new self-play position; 0 lets both sides run free.
+    # Training steps per stored position (a sequence's context and lookahead, shared with its
+    # neighbours, count too: README, Training); 0 lets both sides run free.
     train_ratio: float = field(default=0.0, metadata=_range(0.0))
     min_replay_positions: int = field(default=1000, metadata=_range(0))
     log_interval_seconds: float = field(default=5.0, metadata=_range(0.0))
