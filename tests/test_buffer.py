@@ -31,6 +31,7 @@ def make_buffer(
     two_player=False,
     value_bootstrap="search",
     absorbing_targets="all",
+    **replay,
 ):
     config = ReplayConfig(
         capacity=capacity,
@@ -38,6 +39,7 @@ def make_buffer(
         prioritized=prioritized,
         value_bootstrap=value_bootstrap,
         absorbing_targets=absorbing_targets,
+        **replay,
     )
     return ReplayBuffer(config, (1,), np.float32, 3, discount=1.0, two_player=two_player)
 
@@ -133,15 +135,12 @@ def test_priority_beta_golden_values(anneal_steps, step, beta):
 def test_importance_weights_follow_the_annealed_beta(step, high_weight):
     # Priorities [1, 1, 1, 4] (alpha 1): N P(i) = 4/7 and 16/7, so the high-priority position's
     # weight over a low one's is (1/4)^beta, with beta 0 -> 1 over 1000 steps.
-    config = ReplayConfig(
-        capacity=1000,
-        td_steps=1,
+    buffer = make_buffer(
         prioritized=True,
         priority_beta=0.0,
         priority_beta_final=1.0,
         priority_beta_anneal_steps=1000,
     )
-    buffer = ReplayBuffer(config, (1,), np.float32, 3, discount=1.0, two_player=False)
     buffer.add(make_game(4))
     buffer.update_priorities(np.arange(4), np.array([1.0, 1.0, 1.0, 4.0]))
     batch = buffer.sample(256, 0, np.random.default_rng(0), step=step)
