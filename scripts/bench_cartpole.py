@@ -4,7 +4,9 @@ Trains with `muzero train CONFIG` (the README's command, asynchronous by default
 directory for at most `--max-seconds`, with the run's own evaluation switched off so that it
 does not steal CPU from training. Afterwards every checkpoint, in order, plays `--episodes`
 episodes with greedy search (temperature 0, no noise); its time is its file's modification time
-minus the training start. The first checkpoint whose mean return is 500 gives `seconds_to_500`.
+minus the training start. The first checkpoint whose mean return is 500 gives `seconds_to_500`:
+with its averaged weights where the run kept them (`training.ema_decay`), and then, scoring the
+same checkpoints again with their live weights (those self-play used), `live_seconds_to_500`.
 
 Usage: python scripts/bench_cartpole.py [--config configs/cartpole.toml] [--max-seconds 300]
            [--sync] [--set KEY=VALUE ...]
@@ -16,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -46,12 +49,15 @@ def reaches_cap(search: NetworkSearch, game, rng: np.random.Generator) -> tuple[
     return bool(game.is_over().all()), int(TARGET)
 
 
-def score_checkpoint(path: Path, config, episodes: int, seed: int, full: bool) -> dict:
+def score_checkpoint(
+    path: Path, config, episodes: int, seed: int, full: bool, averaged: bool = True
+) -> dict:
     """With `full`, mean/min/max return of `episodes` greedy episodes; else only whether all of
-    them reach the cap (stopping at the first that does not)."""
+    them reach the cap (stopping at the first that does not). `averaged`: play the averaged
+    weights where the checkpoint has them, else the live ones."""
     payload = load_checkpoint(path)
     network, _ = build_network(config)
-    network.load_state_dict(evaluation_state(payload))
+    network.load_state_dict(evaluation_state(payload, averaged))
     search = NetworkSearch(network, config.search, config.game.discount, two_player=False)
     game = make_game(config, num_envs=episodes, seed=seed, evaluation=True)
     rng = np.random.default_rng(seed)
@@ -71,6 +77,21 @@ def score_checkpoint(path: Path, config, episodes: int, seed: int, full: bool) -
     return row
 
 
+def first_at_cap(
+    checkpoints: list[tuple[float, Path]], score: Callable[[Path], dict], label: str = ""
+) -> tuple[list[dict], dict | None]:
+    """Score (seconds, path) checkpoints in order until the first whose episodes all reach the
+    cap; return the rows scored (each with its seconds) and that first row, or None."""
+    rows = []
+    for seconds, path in checkpoints:
+        row = score(path) | {"seconds": round(seconds, 1)}
+        rows.append(row)
+        print(json.dumps(row | ({"weights": label} if label else {})), file=sys.stderr)
+        if row.get("all_reach_500"):
+            return rows, row  # later checkpoints cannot change seconds_to_500
+    return rows, None
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default="configs/cartpole.toml")
@@ -86,16 +107,13 @@ def main() -> None:
     )
     config = load_config(run_dir / "config.toml")
     checkpoints = checkpoints_with_times(run_dir, start)
-    rows, hit = [], None
     seed = config.seed + 12345
-    for seconds, path in checkpoints:
-        row = score_checkpoint(path, config, args.episodes, seed, full=False)
-        row["seconds"] = round(seconds, 1)
-        rows.append(row)
-        print(json.dumps(row), file=sys.stderr)
-        if row.get("all_reach_500"):
-            hit = row
-            break  # later checkpoints cannot change seconds_to_500
+    averaged = config.training.ema_decay > 0
+    rows, hit = first_at_cap(
+        checkpoints,
+        lambda path: score_checkpoint(path, config, args.episodes, seed, full=False),
+        "averaged" if averaged else "",
+    )
     final = hit or {}
     if hit is None and checkpoints:
         final = score_checkpoint(checkpoints[-1][1], config, args.episodes, seed, full=True)
@@ -110,7 +128,18 @@ def main() -> None:
         "final_step": final.get("step"),
         "checkpoints_scored": len(rows),
         "run_dir": str(run_dir),
+        "averaged": averaged,
     }
+    if averaged:
+        _, live = first_at_cap(
+            checkpoints,
+            lambda path: score_checkpoint(
+                path, config, args.episodes, seed, full=False, averaged=False
+            ),
+            "live",
+        )
+        result["live_seconds_to_500"] = live["seconds"] if live else None
+        result["live_step_at_500"] = live["step"] if live else None
     print_result(result)
 
 
