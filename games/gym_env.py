@@ -23,7 +23,7 @@ Families, chosen by id:
   continues rather than resets) and 1..`noop_max` no-op starts (the paper's evaluation uses 30).
 
 Every observation is one frame; histories of frames and actions are stacked for the network by
-`muzero.stacking`, never stored.
+`muzero.networks.stacking`, never stored.
 """
 
 from __future__ import annotations

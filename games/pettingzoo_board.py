@@ -18,7 +18,7 @@ Facts this adapter relies on (checked in the source of pettingzoo 1.27 and again
   (reward 0), like a truncation. Defaults follow the MuZero pseudocode's configs: chess 512,
   go 2 N^2 (its 722 at 19x19; 162 at 9x9 is our extrapolation).
 
-Speed at B=256 on this 2-core machine (`python -m games.bench`, three runs on a shared CPU):
+Speed at B=256 on this 2-core machine (`python scripts/bench_games.py`, three runs on a shared CPU):
 tic-tac-toe 13-18k moves/s, connect four 8-12k moves/s; the numpy kernels in `games.tictactoe`
 and `games.connect_four` are ~100x faster (1.6-1.8M and 1.0-1.3M moves/s).
 """

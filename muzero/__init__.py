@@ -11,7 +11,7 @@ __all__ = ["Agent", "load_agent"]
 def __getattr__(name: str) -> Any:
     # Lazy, so that `import muzero` (and the CLI's start) does not pay for importing torch.
     if name in __all__:
-        from muzero import agent
+        from muzero.evaluation import agent
 
         return getattr(agent, name)
     raise AttributeError(f"module 'muzero' has no attribute {name!r}")

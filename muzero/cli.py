@@ -12,7 +12,7 @@ from muzero.config import ConfigError, load_config
 
 
 def _train(args: argparse.Namespace) -> int:
-    from muzero.train import run_training  # heavy imports only when training
+    from muzero.training.run import run_training  # heavy imports only when training
 
     overrides = list(args.set or [])
     if args.seed is not None:
@@ -36,8 +36,8 @@ def _is_checkpoint(spec: str) -> bool:
 def _evaluate(args: argparse.Namespace) -> int:
     import json
 
-    from muzero.agent import load_agent
-    from muzero.evaluate import OpponentPlayer, SearchPlayer, evaluate_seats
+    from muzero.evaluation.agent import load_agent
+    from muzero.evaluation.matches import OpponentPlayer, SearchPlayer, evaluate_seats
     from muzero.runtime import configure_torch
 
     configure_torch()
@@ -83,8 +83,8 @@ def _evaluate_episodes(agent, args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from muzero.evaluate import evaluate_agent_episodes
-    from muzero.stats import return_summary
+    from muzero.evaluation.matches import evaluate_agent_episodes
+    from muzero.evaluation.stats import return_summary
 
     returns = evaluate_agent_episodes(
         agent, args.episodes, args.seed, args.num_simulations, raw_policy=args.raw_policy
@@ -109,7 +109,7 @@ def _league(args: argparse.Namespace) -> int:
     import json
     import sys
 
-    from muzero.league import LeagueSettings, plot_league, run_league
+    from muzero.evaluation.league import LeagueSettings, plot_league, run_league
     from muzero.runtime import configure_torch
 
     configure_torch()
@@ -138,8 +138,8 @@ def _league(args: argparse.Namespace) -> int:
 
 
 def _play(args: argparse.Namespace) -> int:
-    from muzero.agent import load_agent
-    from muzero.play import play_session
+    from muzero.evaluation.agent import load_agent
+    from muzero.evaluation.play import play_session
     from muzero.runtime import configure_torch
 
     configure_torch()

@@ -15,7 +15,7 @@ from games.base import ObservationEncoder
 from games.gym_env import is_gym_id
 from muzero.config import RunConfig
 from muzero.networks import MuZeroNetwork
-from muzero.stacking import FrameStack, History, input_scale
+from muzero.networks.stacking import FrameStack, History, input_scale
 
 
 def game_options(config: RunConfig, evaluation: bool = False) -> dict:

@@ -30,12 +30,12 @@ from benchlib import print_result, train_for
 
 from muzero.config import load_config
 from muzero.environment import build_network, make_game
-from muzero.inference import NetworkSearch
-from muzero.learner import Learner, sample_batch
+from muzero.networks.inference import NetworkSearch
 from muzero.replay.store import load_directory
 from muzero.runtime import configure_torch
-from muzero.selfplay import SelfPlayActor
-from muzero.train import make_buffer
+from muzero.training.learner import Learner, sample_batch
+from muzero.training.run import make_buffer
+from muzero.training.selfplay import SelfPlayActor
 
 
 def measure(config, device: str, moves: int, steps: int) -> dict:

@@ -27,8 +27,8 @@ from benchlib import checkpoints_with_times, print_result, train_for
 from muzero.checkpoint import evaluation_state, load_checkpoint
 from muzero.config import load_config
 from muzero.environment import build_network, make_game
-from muzero.evaluate import evaluate_episodes
-from muzero.inference import NetworkSearch
+from muzero.evaluation.matches import evaluate_episodes
+from muzero.networks.inference import NetworkSearch
 from muzero.runtime import configure_torch
 
 TARGET = 500.0

@@ -23,8 +23,8 @@ from pathlib import Path
 
 from benchlib import checkpoints_with_times, print_result, train_for
 
-from muzero.agent import load_agent
-from muzero.evaluate import OpponentPlayer, SearchPlayer, evaluate_seats
+from muzero.evaluation.agent import load_agent
+from muzero.evaluation.matches import OpponentPlayer, SearchPlayer, evaluate_seats
 from muzero.runtime import configure_torch
 
 

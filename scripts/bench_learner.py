@@ -16,10 +16,10 @@ from benchlib import print_result
 import games
 from muzero.config import load_config
 from muzero.environment import build_network
-from muzero.learner import Learner, sample_batch
 from muzero.replay.records import GameRecord
 from muzero.runtime import configure_torch
-from muzero.train import make_buffer
+from muzero.training.learner import Learner, sample_batch
+from muzero.training.run import make_buffer
 
 
 def random_games(game_name: str, num_games: int, seed: int) -> list[GameRecord]:

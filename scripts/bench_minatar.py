@@ -29,8 +29,8 @@ from benchlib import print_result, train_for
 from muzero.checkpoint import evaluation_state, latest_checkpoint, load_checkpoint
 from muzero.config import load_config
 from muzero.environment import build_network, make_game
-from muzero.evaluate import evaluate_episodes
-from muzero.inference import NetworkSearch
+from muzero.evaluation.matches import evaluate_episodes
+from muzero.networks.inference import NetworkSearch
 from muzero.runtime import configure_torch
 
 GAMES = ("breakout", "asterix", "freeway", "seaquest", "space_invaders")

@@ -17,10 +17,10 @@ from benchlib import print_result
 
 import games
 from muzero.config import load_config
-from muzero.inference import NetworkSearch
 from muzero.networks import MuZeroNetwork
+from muzero.networks.inference import NetworkSearch
 from muzero.runtime import configure_torch
-from muzero.selfplay import SelfPlayActor
+from muzero.training.selfplay import SelfPlayActor
 
 
 def main() -> None:

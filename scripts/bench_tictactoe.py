@@ -26,8 +26,8 @@ from benchlib import checkpoints_with_times, print_result, train_for
 from muzero.checkpoint import evaluation_state, load_checkpoint
 from muzero.config import load_config
 from muzero.environment import build_network
-from muzero.evaluate import evaluate_both_seats, tictactoe_optimal_move_rate
-from muzero.inference import NetworkSearch
+from muzero.evaluation.matches import evaluate_both_seats, tictactoe_optimal_move_rate
+from muzero.networks.inference import NetworkSearch
 from muzero.runtime import configure_torch
 
 # The second target: a perfect checkpoint that also keeps the game-theoretic value in

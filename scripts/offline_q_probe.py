@@ -120,8 +120,8 @@ def train(args: argparse.Namespace) -> None:
     """Train a fresh network on the run's stored replay and probe it every `--every` steps."""
     from muzero.config import load_config
     from muzero.environment import build_network
-    from muzero.learner import Learner, sample_batch
-    from muzero.train import make_buffer
+    from muzero.training.learner import Learner, sample_batch
+    from muzero.training.run import make_buffer
 
     config = load_config(f"{args.run_dir}/config.toml", args.set)
     torch.manual_seed(args.seed)

@@ -6,7 +6,7 @@ import pytest
 
 from games.gym_env import is_gym_id
 from muzero.config import ConfigError, RunConfig, load_config, to_toml
-from muzero.train import config_warnings
+from muzero.training.run import config_warnings
 
 CONFIGS = sorted(Path(__file__).parent.parent.joinpath("configs").glob("*.toml"))
 

@@ -138,7 +138,7 @@ class MuZeroNetwork(nn.Module):
     the paper's Atari downsampling followed by a residual tower.
 
     `input_scale` [C] multiplies the observation's channels first (1/255 for uint8 frames, 1/A
-    for action planes: see `muzero.stacking`); None leaves observations as they are.
+    for action planes: see `muzero.networks.stacking`); None leaves observations as they are.
     `action_planes` [A, P, H, W] is how a board game draws each action at board resolution
     (`network.action_encoding`); without it g sees one tiled one-hot plane per action.
     """

@@ -7,7 +7,7 @@ values), so sampling is pure gathering; with `replay.value_bootstrap = "target"`
 hands out each window's reward sum and bootstrap observation, and the learner closes the window
 with its target network's value (FIDELITY 5.2). One frame is held per step; with
 `stack_frames` S > 1 the network's input (S frames and S action planes) is assembled at sample
-time by `muzero.stacking`, exactly as the actor assembles it when acting. Records cut from
+time by `muzero.networks.stacking`, exactly as the actor assembles it when acting. Records cut from
 unfinished episodes hold context and lookahead steps that are never sampled themselves.
 """
 
@@ -18,9 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from muzero.config import ReplayConfig
+from muzero.networks.stacking import stack_from_flat
 from muzero.replay.records import GameRecord
 from muzero.replay.targets import n_step_windows, ply_discount
-from muzero.stacking import stack_from_flat
 
 
 @dataclass

@@ -220,7 +220,7 @@ def load_model(
             f"{where}: checkpoint has {num_actions} actions, game {record.game_id!r} has "
             f"{record.num_actions}"
         )
-    from muzero.agent import agent_from_payload  # the API evaluation and play use, too
+    from muzero.evaluation.agent import agent_from_payload  # the API evaluation and play use, too
 
     agent = agent_from_payload(payload)
     network, config = agent.network, agent.config

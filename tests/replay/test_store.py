@@ -502,7 +502,7 @@ def test_chunk_walk_decodes_only_arrays_and_game_messages(tmp_path: Path) -> Non
 _CHILD = r"""
 import sys
 sys.path.insert(0, sys.argv[1])
-from test_store import make_game, META
+from tests.replay.test_store import make_game, META
 from muzero.replay.store import GameWriter
 # Small blocks and chunks: a game spans several chunks, so a kill can leave half a game on disk.
 writer = GameWriter(
@@ -519,7 +519,7 @@ while True:
 def test_recovery_after_sigkill(tmp_path: Path) -> None:
     """Every game a killed writer reported flushed is recovered from its files."""
     child = subprocess.Popen(
-        [sys.executable, "-c", _CHILD, str(Path(__file__).parent), str(tmp_path)],
+        [sys.executable, "-c", _CHILD, str(Path(__file__).parents[2]), str(tmp_path)],
         stdout=subprocess.PIPE,
         text=True,
     )

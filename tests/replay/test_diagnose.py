@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from replay_fixtures import X_WINS, tictactoe_game, write_run
 
 from muzero.checkpoint import CheckpointError, save_checkpoint
 from muzero.cli import main
@@ -17,8 +16,9 @@ from muzero.environment import build_network
 from muzero.networks.network import NetworkOutput
 from muzero.replay.diagnose import diagnose, format_diagnosis, load_model, plot_errors
 from muzero.replay.records import GameRecord
+from tests.replay.fixtures import X_WINS, tictactoe_game, write_run
 
-CONFIG = Path(__file__).parent.parent / "configs" / "tictactoe.toml"
+CONFIG = Path(__file__).parents[2] / "configs" / "tictactoe.toml"
 nan = np.nan
 
 

@@ -16,9 +16,9 @@ from muzero.checkpoint import CheckpointError, latest_checkpoint, load_checkpoin
 from muzero.cli import main
 from muzero.config import load_config
 from muzero.replay.store import load_directory
-from muzero.train import config_warnings, run_training
+from muzero.training.run import config_warnings, run_training
 
-CONFIG = Path(__file__).parent.parent / "configs" / "tictactoe.toml"
+CONFIG = Path(__file__).parents[2] / "configs" / "tictactoe.toml"
 SMALL = [
     "search.num_simulations=4",
     "selfplay.games_per_actor=16",

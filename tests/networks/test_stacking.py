@@ -4,12 +4,18 @@ import numpy as np
 
 from muzero.config import ReplayConfig, load_config
 from muzero.environment import build_network, make_game
-from muzero.inference import NetworkSearch
+from muzero.networks.inference import NetworkSearch
+from muzero.networks.stacking import (
+    FrameStack,
+    assemble,
+    input_scale,
+    stack_from_flat,
+    stacked_shape,
+)
 from muzero.replay.buffer import ReplayBuffer
 from muzero.replay.records import GameRecord
-from muzero.selfplay import SelfPlayActor
-from muzero.stacking import FrameStack, assemble, input_scale, stack_from_flat, stacked_shape
-from muzero.train import make_buffer
+from muzero.training.run import make_buffer
+from muzero.training.selfplay import SelfPlayActor
 
 
 def test_golden_stack():

@@ -4,8 +4,8 @@ import numpy as np
 
 from muzero.config import load_config
 from muzero.environment import build_network, make_game
-from muzero.inference import NetworkSearch
-from muzero.selfplay import SelfPlayActor, explore, smooth_policy_target
+from muzero.networks.inference import NetworkSearch
+from muzero.training.selfplay import SelfPlayActor, explore, smooth_policy_target
 
 
 def make_actor(games: int, overrides: list[str]) -> SelfPlayActor:

@@ -3,7 +3,7 @@
 Every pair of players meets `games` times in each seat. Results are cached in
 `RUN_DIR/league/results.json` under a key naming both players and the match settings, so a
 second call after more checkpoints appeared plays only the new pairs. Ratings are fitted by
-Bradley-Terry maximum likelihood (`muzero.ratings`), with the `random` anchor at 0 Elo.
+Bradley-Terry maximum likelihood (`muzero.evaluation.ratings`), with the `random` anchor at 0 Elo.
 """
 
 from __future__ import annotations
@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from muzero.agent import load_agent
 from muzero.checkpoint import CheckpointError
-from muzero.evaluate import OpponentPlayer, Player, SearchPlayer, game_seed, play_games
-from muzero.ratings import PairResult, Ratings, fit_bradley_terry
+from muzero.evaluation.agent import load_agent
+from muzero.evaluation.matches import OpponentPlayer, Player, SearchPlayer, game_seed, play_games
+from muzero.evaluation.ratings import PairResult, Ratings, fit_bradley_terry
 
 _STEP = re.compile(r"checkpoint-(\d+)\.pt$")
 

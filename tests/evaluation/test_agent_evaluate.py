@@ -13,17 +13,17 @@ from muzero import load_agent
 from muzero.checkpoint import CheckpointError, save_checkpoint
 from muzero.cli import main
 from muzero.config import ConfigError, load_config
-from muzero.evaluate import (
+from muzero.evaluation.league import LeagueSettings, run_league
+from muzero.evaluation.matches import (
     OpponentPlayer,
     SearchPlayer,
     evaluate_seats,
     play_games,
 )
-from muzero.league import LeagueSettings, run_league
+from muzero.evaluation.play import move_help, play_session
 from muzero.networks import MuZeroNetwork
-from muzero.play import move_help, play_session
 
-CONFIG = Path(__file__).parent.parent / "configs" / "tictactoe.toml"
+CONFIG = Path(__file__).parents[2] / "configs" / "tictactoe.toml"
 TINY = ["network.hidden_size=16", "network.num_layers=1", "search.num_simulations=8"]
 
 
@@ -240,7 +240,7 @@ def test_cli_league_writes_a_plot(run_dir, capsys):
     assert "no checkpoints/ folder" in capsys.readouterr().err
 
 
-CONFIGS = Path(__file__).parent.parent / "configs"
+CONFIGS = Path(__file__).parents[2] / "configs"
 
 
 def gym_checkpoint(tmp_path: Path, config_name: str, extra=()) -> Path:
@@ -267,7 +267,7 @@ def test_agent_acts_on_raw_gymnasium_observations(tmp_path):
 
 
 def evaluate_agent_episodes_for_test(agent):
-    from muzero.evaluate import evaluate_agent_episodes
+    from muzero.evaluation.matches import evaluate_agent_episodes
 
     searched = evaluate_agent_episodes(agent, 3, seed=0)
     raw = evaluate_agent_episodes(agent, 3, seed=0, raw_policy=True)

@@ -286,8 +286,8 @@ def test_actions_past_the_first_absorbing_state_train_nothing_unless_all(absorbi
     import torch
 
     from muzero.config import NetworkConfig, TrainingConfig
-    from muzero.learner import unrolled_loss
     from muzero.networks import MuZeroNetwork
+    from muzero.training.learner import unrolled_loss
 
     buffer = make_buffer(td_steps=1, absorbing_targets=absorbing_targets)
     buffer.add(make_game(4))

@@ -30,8 +30,8 @@ from muzero.checkpoint import (
 )
 from muzero.config import ConfigError, RunConfig, SearchConfig, from_dict, to_dict
 from muzero.environment import build_network, make_game, observation_encoder
-from muzero.inference import NetworkSearch
 from muzero.networks import MuZeroNetwork
+from muzero.networks.inference import NetworkSearch
 
 
 @dataclass

@@ -22,8 +22,8 @@ from games.opponents import (
     PerfectTicTacToe,
     RandomOpponent,
 )
-from muzero.inference import NetworkSearch
-from muzero.stats import wilson_interval
+from muzero.evaluation.stats import wilson_interval
+from muzero.networks.inference import NetworkSearch
 
 OPPONENTS = "random, perfect (tictactoe), alphabeta:DEPTH (connect_four), mcts:SIMS"
 

@@ -44,14 +44,14 @@ from muzero.checkpoint import (
 )
 from muzero.config import ConfigError, RunConfig, load_config, to_toml
 from muzero.environment import build_network, make_game
-from muzero.evaluate import evaluate_both_seats, evaluate_episodes
-from muzero.inference import NetworkSearch
-from muzero.learner import Learner, sample_batch
+from muzero.evaluation.matches import evaluate_both_seats, evaluate_episodes
 from muzero.networks import MuZeroNetwork
+from muzero.networks.inference import NetworkSearch
 from muzero.replay.buffer import ReplayBuffer, effective_sample_fraction
 from muzero.replay.store import DirectoryTailer, GameWriter, load_directory
 from muzero.runtime import configure_torch
-from muzero.selfplay import SelfPlayActor
+from muzero.training.learner import Learner, sample_batch
+from muzero.training.selfplay import SelfPlayActor
 
 
 @dataclass

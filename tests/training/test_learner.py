@@ -8,7 +8,9 @@ import torch
 from torch import nn
 
 from muzero.config import NetworkConfig, TrainingConfig
-from muzero.learner import (
+from muzero.networks import MuZeroNetwork, ScalarHead
+from muzero.replay.buffer import Batch
+from muzero.training.learner import (
     Learner,
     NonFiniteLossError,
     close_value_targets,
@@ -18,8 +20,6 @@ from muzero.learner import (
     termination_loss,
     unrolled_loss,
 )
-from muzero.networks import MuZeroNetwork, ScalarHead
-from muzero.replay.buffer import Batch
 
 K = 5
 
@@ -160,7 +160,9 @@ def test_one_prediction_call_matches_one_call_per_step(monkeypatch):
     config = TrainingConfig(num_unroll_steps=K)
     results = []
     for batch_norm in (False, True):
-        monkeypatch.setattr("muzero.learner._has_batch_norm", lambda _module, bn=batch_norm: bn)
+        monkeypatch.setattr(
+            "muzero.training.learner._has_batch_norm", lambda _module, bn=batch_norm: bn
+        )
         network.zero_grad()
         loss = unrolled_loss(network, real_batch(), config)
         loss.total.backward()

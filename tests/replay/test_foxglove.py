@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from test_store import make_game
 
 from muzero.replay.foxglove import (
     PALETTE,
@@ -23,6 +22,7 @@ from muzero.replay.foxglove import (
     schema_errors,
 )
 from muzero.replay.store import ARRAYS_ENCODING, GameWriter, read_games
+from tests.replay.test_store import make_game
 
 
 def _chw_game(index: int):

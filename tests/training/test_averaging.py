@@ -4,17 +4,17 @@ import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_learner import K, real_batch
-from test_train import small_config
 from torch import nn
 
-from muzero.agent import agent_from_payload
-from muzero.averaging import WeightAverage, average_rate
 from muzero.checkpoint import evaluation_state, latest_checkpoint, load_checkpoint
 from muzero.config import ConfigError, NetworkConfig, TrainingConfig, from_dict
-from muzero.learner import Learner
+from muzero.evaluation.agent import agent_from_payload
 from muzero.networks import MuZeroNetwork
-from muzero.train import run_training
+from muzero.training.averaging import WeightAverage, average_rate
+from muzero.training.learner import Learner
+from muzero.training.run import run_training
+from tests.training.test_learner import K, real_batch
+from tests.training.test_run import small_config
 
 
 def scalar_net(value: float) -> nn.Module:

@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
-from replay_fixtures import CONFIG_TOML, X_WINS, three_games, tictactoe_game, write_run
 
 from muzero.cli import main
 from muzero.replay import store
@@ -30,6 +29,7 @@ from muzero.replay.viewer import (
     step_through,
     terminal_keys,
 )
+from tests.replay.fixtures import CONFIG_TOML, X_WINS, three_games, tictactoe_game, write_run
 
 
 @pytest.fixture

@@ -12,7 +12,7 @@ import numpy as np
 
 from games.base import VectorGame
 from muzero.config import RunConfig
-from muzero.inference import NetworkSearch
+from muzero.networks.inference import NetworkSearch
 from muzero.replay.records import GameRecord
 
 

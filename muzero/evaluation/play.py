@@ -12,7 +12,7 @@ from collections.abc import Callable
 import numpy as np
 
 import games
-from muzero.agent import Agent, Analysis
+from muzero.evaluation.agent import Agent, Analysis
 
 
 def move_help(game: str, legal: np.ndarray) -> str:

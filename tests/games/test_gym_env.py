@@ -9,7 +9,7 @@ import pytest
 import games
 from games.gym_env import EnvSlot, GymnasiumGame
 
-sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
+sys.path.insert(0, str(Path(__file__).parents[2] / "scripts"))
 
 
 def test_cartpole_semantics_frozen_reset_and_truncation():

@@ -37,7 +37,7 @@ print("NRT_INCREF", body.count("@NRT_incref"), "NRT_DECREF", body.count("@NRT_de
 
 def test_puct_kernel_has_no_reference_counting(tmp_path: Path) -> None:
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     out = subprocess.run(
         [sys.executable, "-c", PROBE], cwd=root, env=env, capture_output=True, text=True, check=True
     ).stdout

@@ -22,10 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from muzero.averaging import WeightAverage
 from muzero.config import TrainingConfig
 from muzero.networks import MuZeroNetwork
 from muzero.replay.buffer import Batch, ReplayBuffer
+from muzero.training.averaging import WeightAverage
 
 
 class NonFiniteLossError(RuntimeError):

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from muzero.ratings import ELO_PER_NAT, PairResult, expected_score, fit_bradley_terry
-from muzero.stats import bootstrap_interval, return_summary, wilson_interval
+from muzero.evaluation.ratings import ELO_PER_NAT, PairResult, expected_score, fit_bradley_terry
+from muzero.evaluation.stats import bootstrap_interval, return_summary, wilson_interval
 
 
 def test_wilson_golden_values():

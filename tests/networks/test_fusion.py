@@ -5,9 +5,9 @@ import pytest
 import torch
 
 from muzero.config import NetworkConfig, SearchConfig
-from muzero.inference import NetworkSearch
 from muzero.networks import MuZeroNetwork
 from muzero.networks.fusion import FoldedNetwork, conv_batch_norm_pairs
+from muzero.networks.inference import NetworkSearch
 
 NETS = {
     "resnet": ((3, 6, 7), dict(backbone="resnet", channels=8, num_blocks=2, head_channels=2)),

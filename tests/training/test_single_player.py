@@ -8,12 +8,12 @@ import pytest
 
 from muzero.config import load_config
 from muzero.environment import build_network, make_game
-from muzero.evaluate import evaluate_episodes
-from muzero.inference import NetworkSearch
+from muzero.evaluation.matches import evaluate_episodes
+from muzero.networks.inference import NetworkSearch
 from muzero.replay.targets import n_step_values, ply_discount
-from muzero.train import config_warnings, evaluation_game_config, run_training
+from muzero.training.run import config_warnings, evaluation_game_config, run_training
 
-CARTPOLE = Path(__file__).parent.parent / "configs" / "cartpole.toml"
+CARTPOLE = Path(__file__).parents[2] / "configs" / "cartpole.toml"
 
 
 def test_n_step_targets_paper_discount():
