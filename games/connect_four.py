@@ -7,8 +7,9 @@ observation `obs[c, r, col]` keeps that orientation (plane 0 the mover's stones)
 `connect_four` numbers its actions the same way (column, 0 = leftmost) and prints the top row
 first, so the pettingzoo -> OpenSpiel action map is the identity.
 
-Speed at B=256 on this 2-core machine (`python scripts/bench_games.py`: random legal moves, observation
-and legal mask read every step, finished games reset, env calls timed; three runs, shared CPU):
+Speed at B=256 on this 2-core machine (`python scripts/bench_games.py`: random legal moves,
+observation and legal mask read every step, finished games reset, env calls timed; three runs,
+shared CPU):
 fast backend 1.0-1.3M moves/s, pettingzoo backend 8-12k moves/s (B=1: ~15k against ~9.5k).
 """
 

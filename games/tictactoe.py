@@ -14,8 +14,9 @@ trained here can be fed pettingzoo observations through `encode_observation`. `r
 documented layout. OpenSpiel's `tic_tac_toe` numbers cells row-major (`row * 3 + col`), so the
 pettingzoo -> OpenSpiel map is the transpose `(a % 3) * 3 + a // 3` (see `games.opponents`).
 
-Speed at B=256 on this 2-core machine (`python scripts/bench_games.py`: random legal moves, observation
-and legal mask read every step, finished games reset, env calls timed; three runs, shared CPU):
+Speed at B=256 on this 2-core machine (`python scripts/bench_games.py`: random legal moves,
+observation and legal mask read every step, finished games reset, env calls timed; three runs,
+shared CPU):
 fast backend 1.6-1.8M moves/s, pettingzoo backend 13-18k moves/s. At B=1 the fast kernel is
 bound by numpy call overhead (~17k moves/s against pettingzoo's ~11k), so batch the games.
 """

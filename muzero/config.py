@@ -238,7 +238,8 @@ class TrainingConfig:
     # 0 (the MuZero paper) skips it.
     consistency_loss_weight: float = field(default=0.0, metadata=_range(0.0))
     # Polyak averaging for evaluation: the learner also keeps an exponential moving average of
-    # the weights (muzero.training.averaging), saved in each checkpoint, and evaluation plays with it;
+    # the weights (muzero.training.averaging), saved in each checkpoint, and evaluation plays
+    # with it;
     # self-play keeps the live weights. A decay d averages over about 1 / (1 - d) steps. 0: off.
     ema_decay: float = field(default=0.0, metadata=_range(0.0, 1.0, hi_open=True))
     # Learner steps between copies of the network into the target network theta^- that closes

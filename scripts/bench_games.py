@@ -1,4 +1,4 @@
-"""Measure env moves/s per game and backend: `python scripts/bench_games.py [--envs 256] [--seconds 2]`.
+"""Env moves/s per game and backend: `python scripts/bench_games.py [--envs 256] [--seconds 2]`.
 
 Each iteration reads the observation and legal mask, plays uniformly random legal moves in all
 B games and resets the finished ones, as a self-play actor would; only the env calls are timed
