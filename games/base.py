@@ -11,8 +11,12 @@ Conventions that every `VectorGame` follows:
 - An illegal action for a live game raises `ValueError` before any game changes (pettingzoo would
   end the game with -1 for the mover instead).
 - After the final move, `to_play` and `observation()` pass to the next player, as in pettingzoo.
-- Optionally, `action_planes()` returns [A, P, H, W] float32: each action drawn at the board's
-  resolution, for a residual dynamics (FIDELITY 1.7). A game without it gets tiled one-hot planes.
+- `action_planes()` returns [A, P, H, W] float32, each action drawn at the board's resolution
+  for a residual dynamics (FIDELITY 1.7), or None: the network then tiles one-hot planes.
+- `frame()` is what the replay store keeps per step: the observation itself, except behind a
+  frame stack, where it is the newest frame alone.
+
+`GameDefaults` gives an adapter the methods it has nothing to add to.
 """
 
 from __future__ import annotations
@@ -59,6 +63,61 @@ class VectorGame(Protocol):
     def render(self, index: int) -> str:
         """Return a human-readable board of game `index`."""
         ...
+
+    # One frame per stored step: equal to the observation's shape and dtype unless stacked.
+    frame_shape: tuple[int, ...]
+    frame_dtype: np.dtype
+    # Emulator frames per agent step (ALE's action repeat), for counting frames; 1 elsewhere.
+    frames_per_step: int
+
+    def frame(self) -> np.ndarray:
+        """Return [B, *frame_shape]: what the replay store keeps of this step's observation."""
+        ...
+
+    def truncated(self) -> np.ndarray:
+        """Return [B] bool: True where the last `done` was a time limit, not a terminal state."""
+        ...
+
+    def action_planes(self) -> np.ndarray | None:
+        """Return [A, P, H, W] float32 drawings of the actions for a residual g, or None."""
+        ...
+
+    def symmetries(self) -> list:
+        """Return the board symmetries (`games.symmetry.Symmetry`) the rules keep; [] for none."""
+        ...
+
+
+class GameDefaults:
+    """The `VectorGame` members that most adapters share: one frame per step, no time limits
+    of their own, no drawing of actions and no symmetries."""
+
+    frames_per_step: int = 1
+
+    @property
+    def frame_shape(self) -> tuple[int, ...]:
+        """One stored frame is the observation."""
+        return tuple(self.observation_shape)
+
+    @property
+    def frame_dtype(self) -> np.dtype:
+        """The observation's dtype."""
+        return np.dtype(self.observation_dtype)
+
+    def frame(self) -> np.ndarray:
+        """Return [B, *observation_shape]: the observation."""
+        return self.observation()
+
+    def truncated(self) -> np.ndarray:
+        """Return [B] False: games end only in terminal states."""
+        return np.zeros(self.num_envs, dtype=bool)
+
+    def action_planes(self) -> np.ndarray | None:
+        """None: the network tiles one-hot action planes."""
+        return None
+
+    def symmetries(self) -> list:
+        """[]: no symmetries declared."""
+        return []
 
 
 @runtime_checkable
@@ -172,7 +231,7 @@ def channels_first(raw: np.ndarray, shape_hwc: tuple[int, ...], dtype: np.dtype)
     return np.ascontiguousarray(np.moveaxis(raw, -1, -3), dtype=dtype)
 
 
-class ArrayBoardGame:
+class ArrayBoardGame(GameDefaults):
     """A numpy kernel for two-player games that place one stone a move and win by a line.
 
     A subclass gives the board size, the lines (tuples of cells) that win, and how an action maps

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from games.base import check_actions, reset_mask, unknown_name_error
+from games.base import GameDefaults, check_actions, reset_mask, unknown_name_error
 
 CLASSIC_CONTROL = ("CartPole-v1", "CartPole-v0", "Acrobot-v1", "MountainCar-v0")
 MINATAR_GAMES = ("Asterix", "Breakout", "Freeway", "Seaquest", "SpaceInvaders")
@@ -174,7 +174,7 @@ class EnvSlot:
         return self.frame, total, bool(terminated), bool(truncated)
 
 
-class GymnasiumGame:
+class GymnasiumGame(GameDefaults):
     """B single-agent gymnasium envs in lockstep; `step` returns (reward [B], done [B])."""
 
     num_players = 1
@@ -218,6 +218,7 @@ class GymnasiumGame:
             )
             for env, rng in zip(envs, slots_rng, strict=True)
         ]
+        self.frames_per_step = frame_skip if repeat else 1
         self.num_actions = int(envs[0].action_space.n)
         self.max_moves = min(max_moves, own_limit) if max_moves > 0 else own_limit
         first = self.slots[0].reset(seed)

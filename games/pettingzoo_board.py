@@ -33,7 +33,13 @@ from typing import Any
 
 import numpy as np
 
-from games.base import check_actions, raise_illegal, reset_mask, unknown_name_error
+from games.base import (
+    GameDefaults,
+    check_actions,
+    raise_illegal,
+    reset_mask,
+    unknown_name_error,
+)
 
 # pygame (imported by pettingzoo's classic envs) prints a banner on import otherwise.
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
@@ -100,7 +106,7 @@ def _build_env(env_id: str, kwargs: dict[str, Any]) -> Any:
     return importlib.import_module(env_id).env(**kwargs)
 
 
-class PettingZooBoardGame:
+class PettingZooBoardGame(GameDefaults):
     """B pettingzoo AEC board envs stepped in lockstep behind the `VectorGame` interface."""
 
     num_players = 2

@@ -12,7 +12,6 @@ import numpy as np
 
 import games
 from games.base import ObservationEncoder
-from games.gym_env import is_gym_id
 from muzero.config import RunConfig
 from muzero.networks import MuZeroNetwork
 from muzero.networks.stacking import FrameStack, History, input_scale
@@ -21,7 +20,7 @@ from muzero.networks.stacking import FrameStack, History, input_scale
 def game_options(config: RunConfig, evaluation: bool = False) -> dict:
     """The keyword options of a gymnasium game from `[game]` (none for board games)."""
     g = config.game
-    if not is_gym_id(g.name):
+    if not games.spec(g.name).single_agent:
         return {}
     return {
         "max_moves": g.max_moves,
@@ -52,13 +51,13 @@ def build_network(config: RunConfig) -> tuple[MuZeroNetwork, games.VectorGame]:
     """The network for the configured game, and one single-copy game to read its shapes from."""
     probe = make_game(config, num_envs=1, seed=config.seed)
     scale = input_scale(
-        getattr(probe, "frame_shape", probe.observation_shape),
-        getattr(probe, "frame_dtype", probe.observation_dtype),
+        probe.frame_shape,
+        probe.frame_dtype,
         config.game.stack_frames,
         probe.num_actions,
     )
     # Board games draw their actions at board resolution for a residual g (FIDELITY 1.7).
-    planes = probe.action_planes() if hasattr(probe, "action_planes") else None
+    planes = probe.action_planes()
     network = MuZeroNetwork(
         probe.observation_shape, probe.num_actions, config.network, scale, action_planes=planes
     )
@@ -113,6 +112,6 @@ class HistoryEncoder(ObservationEncoder):
 
 def observation_encoder(config: RunConfig, probe: Any) -> ObservationEncoder:
     """The encoder for `config`'s game; `probe` is a one-copy game from `make_game`."""
-    if is_gym_id(config.game.name):
+    if games.spec(config.game.name).single_agent:
         return HistoryEncoder(probe, config.game.stack_frames, config.game.name)
     return games.observation_encoder(config.game.name, tuple(probe.observation_shape))

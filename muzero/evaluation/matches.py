@@ -16,33 +16,15 @@ import numpy as np
 import games
 from games.base import BoardVectorGame
 from games.opponents import (
-    AlphaBetaConnectFour,
-    MCTSBot,
     Opponent,
-    PerfectTicTacToe,
-    RandomOpponent,
 )
 from muzero.evaluation.stats import wilson_interval
 from muzero.networks.inference import NetworkSearch
 
-OPPONENTS = "random, perfect (tictactoe), alphabeta:DEPTH (connect_four), mcts:SIMS"
-
 
 def make_opponent(spec: str, game: str, seed: int = 0) -> Opponent:
-    """An opponent from its name: random, perfect, alphabeta:DEPTH or mcts:SIMS."""
-    name, _, arg = spec.partition(":")
-    try:
-        if name == "random" and not arg:
-            return RandomOpponent(seed)
-        if name == "perfect" and not arg and game == "tictactoe":
-            return PerfectTicTacToe(seed)
-        if name == "alphabeta" and game == "connect_four":
-            return AlphaBetaConnectFour(int(arg or 4), seed)
-        if name == "mcts" and game in ("tictactoe", "connect_four"):
-            return MCTSBot(game, int(arg or 1000), seed)
-    except ValueError:
-        pass
-    raise ValueError(f"unknown opponent {spec!r} for {game}; known: {OPPONENTS}")
+    """An opponent of `game` from its name, e.g. random, perfect, alphabeta:DEPTH or mcts:SIMS."""
+    return games.spec(game).make_opponent(spec, seed)
 
 
 def game_seed(seed: int, *key: int) -> int:

@@ -12,24 +12,14 @@ from collections.abc import Callable
 import numpy as np
 
 import games
+from games.registry import action_id_help
 from muzero.evaluation.agent import Agent, Analysis
 
 
 def move_help(game: str, legal: np.ndarray) -> str:
     """How to name each legal move [A] bool of `game`."""
-    moves = np.flatnonzero(legal)
-    if game == "tictactoe":
-        # Action a is display row a % 3, column a // 3 (pettingzoo's numbering).
-        rows = [
-            " ".join(str(3 * c + r) if legal[3 * c + r] else "." for c in range(3))
-            for r in range(3)
-        ]
-        return "legal moves (the number of each free square):\n" + "\n".join(rows)
-    if game == "connect_four":
-        return "legal moves (columns): " + " ".join(str(m) for m in moves)
-    shown = " ".join(str(m) for m in moves[:40])
-    more = f" ... ({moves.size} in all)" if moves.size > 40 else ""
-    return f"legal moves (action ids): {shown}{more}"
+    describe = games.spec(game).move_help or action_id_help
+    return describe(legal)
 
 
 def describe_analysis(analysis: Analysis, top: int = 3) -> str:

@@ -31,6 +31,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+import games
 from muzero.replay.foxglove import image_layout, observation_pixels, policy_entropy
 from muzero.replay.records import GameRecord
 from muzero.replay.store import (
@@ -45,8 +46,6 @@ from muzero.replay.store import (
 from muzero.replay.targets import n_step_values, ply_discount
 
 # Games whose boards the viewer draws by replaying the recorded actions (all two-player).
-BOARD_GAMES = ("tictactoe", "connect_four")
-TWO_PLAYER_GAMES = ("tictactoe", "connect_four", "go", "chess")
 _MARKS = "xo"
 
 
@@ -204,9 +203,16 @@ def log_settings(metadata: dict[str, str]) -> tuple[float, int]:
 # Listing
 
 
+def _marks(record: GameRecord) -> tuple[str, str] | None:
+    """The marks of the two sides on the game's boards ('x', 'o'), where it has any."""
+    spec = games.lookup(record.game)
+    return None if spec is None else spec.player_marks
+
+
 def is_two_player(record: GameRecord) -> bool:
     """True for zero-sum two-player games (rewards alternate sides every ply)."""
-    return record.num_players == 2 or record.game in TWO_PLAYER_GAMES
+    spec = games.lookup(record.game)
+    return record.num_players == 2 or (spec is not None and spec.num_players == 2)
 
 
 def outcome_text(record: GameRecord) -> str:
@@ -217,7 +223,7 @@ def outcome_text(record: GameRecord) -> str:
     if not is_two_player(record):
         return f"return {record.outcome:+.6g}{suffix}"
     outcome = record.outcome
-    names = _MARKS if record.game in BOARD_GAMES else ("p0", "p1")
+    names = _marks(record) or ("p0", "p1")
     if outcome > 0:
         text = f"{names[0]} won"
     elif outcome < 0:
@@ -360,10 +366,9 @@ def board_texts(record: GameRecord) -> list[str] | None:
     The board is rebuilt by playing the recorded actions in the game's own kernel; None when
     the game has no kernel here or the actions are not a legal game from the start.
     """
-    if record.game not in BOARD_GAMES:
+    spec = games.lookup(record.game)
+    if spec is None or not spec.replays_moves:
         return None
-    import games
-
     game = games.make(record.game, num_envs=1)
     texts = [game.render(0)]
     try:
@@ -414,7 +419,8 @@ def _player(record: GameRecord, t: int) -> str:
     if not is_two_player(record) or t >= record.length:
         return ""
     p = int(record.to_play[t])
-    return f"{_MARKS[p]} to move" if record.game in BOARD_GAMES else f"player {p} to move"
+    marks = _marks(record)
+    return f"{marks[p]} to move" if marks else f"player {p} to move"
 
 
 def _num(x: float) -> str:

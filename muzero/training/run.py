@@ -34,7 +34,6 @@ import numpy as np
 import torch
 
 import games
-from games.gym_env import is_gym_id
 from muzero import __version__
 from muzero.checkpoint import (
     checkpoint_config,
@@ -203,11 +202,11 @@ class Progress:
 
 def make_buffer(config: RunConfig, probe: games.VectorGame) -> ReplayBuffer:
     """An empty replay buffer shaped for the game, with its symmetries when it declares any."""
-    symmetries = probe.symmetries() if hasattr(probe, "symmetries") else None
+    symmetries = probe.symmetries() or None
     return ReplayBuffer(
         config.replay,
-        getattr(probe, "frame_shape", probe.observation_shape),  # one frame per step
-        getattr(probe, "frame_dtype", probe.observation_dtype),
+        probe.frame_shape,  # one frame per step
+        probe.frame_dtype,
         probe.num_actions,
         config.game.discount,
         probe.num_players == 2,
@@ -271,8 +270,7 @@ class TrainingSession:
         self._evaluation = None
         self._averaged_network: torch.nn.Module | None = None
         self.games_seen = 0
-        self.frames = 0  # environment steps received (sampleable positions; x frame_skip for ALE)
-        self._frame_factor = config.game.frame_skip if config.game.name.startswith("ALE/") else 1
+        self.frames = 0  # emulator frames received: sampleable positions x the game's frame skip
         self.episode_returns: list[float] = []  # self-play returns since the last log line
         if resume:
             self._restore()
@@ -332,7 +330,8 @@ class TrainingSession:
         """Put finished games (or sequences of unfinished episodes) into the buffer."""
         for record in records:
             self.buffer.add(record)
-            self.frames += (record.length - record.context - record.lookahead) * self._frame_factor
+            steps = record.length - record.context - record.lookahead
+            self.frames += steps * self.probe.frames_per_step
             if np.isfinite(record.episode_return):
                 self.episode_returns.append(record.episode_return)
         self.games_seen += len(records)
@@ -664,14 +663,15 @@ def config_warnings(config: RunConfig) -> list[str]:
     """Settings that load fine but are probably a mistake for the configured game."""
     warnings = []
     selfplay = config.selfplay
-    if is_gym_id(config.game.name) and not selfplay.temperature_schedule:
+    single_agent = games.spec(config.game.name).single_agent
+    if single_agent and not selfplay.temperature_schedule:
         warnings.append(
             f"selfplay.temperature_moves = {selfplay.temperature_moves} and no "
             f"selfplay.temperature_schedule: self-play on {config.game.name} acts greedily after "
             f"move {selfplay.temperature_moves} of every episode (a board-game rule); set "
             "selfplay.temperature_schedule = [[0, 1.0]] to sample every move (FIDELITY 3.13)"
         )
-    if config.evaluation.max_moves and not is_gym_id(config.game.name):
+    if config.evaluation.max_moves and not single_agent:
         warnings.append(
             f"evaluation.max_moves = {config.evaluation.max_moves} cuts single-agent episodes "
             f"only; {config.game.name} is played against an opponent and ignores it"

@@ -129,7 +129,7 @@ class SelfPlayActor:
         """One search and one move in every game; returns the records that are ready."""
         game, rows, t = self.game, np.arange(self.game.num_envs), self._move
         observation, legal = game.observation(), game.legal_mask()
-        frame = game.frame() if hasattr(game, "frame") else observation
+        frame = game.frame()
         to_play = game.to_play()
         result = self.search.run(
             observation,
@@ -157,7 +157,7 @@ class SelfPlayActor:
         self._move += 1
         self._episode_step += 1
         self.moves_played += len(rows)
-        truncated = game.truncated() if hasattr(game, "truncated") else np.zeros_like(done)
+        truncated = game.truncated()
         cut = ~done & (self._episode_step >= self.max_moves)
         finished = np.flatnonzero(done | cut)
         records = [
