@@ -200,7 +200,7 @@ class ReplayConfig:
     # past the end, reached by uniform random actions (muzero-general), which also teaches the
     # search what lies past a terminal node. But for an action self-play seldom plays, these
     # random steps are nearly all of g's examples, so its Q sinks to the absorbing 0 and the
-    # search stops trying it (Asterix's waiting moves: README, Benchmarks).
+    # search stops trying it (Asterix's waiting moves: docs/design.md).
     absorbing_targets: Literal["first", "all"] = "all"
 
 
@@ -248,7 +248,7 @@ class TrainingConfig:
     target_update_interval: int = field(default=200, metadata=_range(1))
     checkpoint_interval: int = field(default=100, metadata=_range(1))
     # Training steps per stored position (a sequence's context and lookahead, shared with its
-    # neighbours, count too: README, Training); 0 lets both sides run free.
+    # neighbours, count too: docs/design.md); 0 lets both sides run free.
     train_ratio: float = field(default=0.0, metadata=_range(0.0))
     min_replay_positions: int = field(default=1000, metadata=_range(0))
     log_interval_seconds: float = field(default=5.0, metadata=_range(0.0))

@@ -1,7 +1,7 @@
 """Polyak averaging: an exponential moving average of the learner's weights, for evaluation.
 
 The greedy score of consecutive MinAtar checkpoints swings by more than its noise (Asterix:
-9.5 to 18.5 over 100 episodes each, 5,000 steps apart; README, Benchmarks); the average of the
+9.5 to 18.5 over 100 episodes each, 5,000 steps apart; docs/design.md); the average of the
 recent weights plays more evenly. Self-play keeps the live weights, so the data and the
 training are the same with or without an average.
 
