@@ -11,7 +11,13 @@ from .tree import Tree
 
 
 def tree_arrays(tree: Tree) -> tuple[np.ndarray, ...]:
-    """The tree's arrays in the order the kernels take them."""
+    """The tree's arrays in the order the kernels take them, one argument each.
+
+    Not one NamedTuple: numba's dispatcher fingerprints its class and field names on every call
+    (about 1 us, a tenth of a search at B = 1). Nor a plain tuple for the helpers: passed into an
+    inlined helper, a tuple of this many arrays defeats reference-count pruning (see
+    `_jit.njit_inline`).
+    """
     return (
         tree.children_index, tree.children_visits, tree.children_q, tree.children_prior,
         tree.children_logprior, tree.node_visits, tree.node_value_sum, tree.node_reward,
