@@ -28,6 +28,7 @@ Every observation is one frame; histories of frames and actions are stacked for 
 
 from __future__ import annotations
 
+import copy
 import warnings
 from typing import Any
 
@@ -96,6 +97,17 @@ def make_minatar_env(env_id: str, sticky_action_prob: float) -> Any:
     with warnings.catch_warnings():  # v0 (the full action set) is called "out of date"
         warnings.simplefilter("ignore")
         return gymnasium.make(env_id, sticky_action_prob=sticky_action_prob).unwrapped
+
+
+def _freeway_hit(before: Any, after: Any, game_action: int, reward: float) -> bool:
+    """Whether one step of MinAtar Freeway from `before` to `after` (its game objects) with
+    `game_action` ended in a car sending the chicken back to the bottom (row 9)."""
+    # Where the move alone puts the chicken: a hit is a return to row 9 from anywhere else.
+    moved = before.pos
+    if before.move_timer == 0:
+        move = before.action_map[game_action]
+        moved = max(0, moved - 1) if move == "u" else min(9, moved + 1) if move == "d" else moved
+    return reward == 0 and moved != 9 and after.pos == 9
 
 
 class EnvSlot:
@@ -330,3 +342,27 @@ class GymnasiumGame(GameDefaults):
             f"{self.name} #{index}: step {self._moves[index]}, return "
             f"{self._return[index]:g}, {status}"
         )
+
+    def action_outcomes(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """(reward [A], fatal [A] bool) of each action played once from game `index`'s state.
+
+        MinAtar only: each action steps a copy of the game, without sticky actions, and the copy
+        draws the random number MinAtar's sticky-action check draws first, so its spawns are the
+        ones the real step would make. Fatal means the episode ends; in Freeway, whose episodes
+        end only at the time limit, it means a car hits the chicken and sends it back.
+        """
+        if self.family != "minatar":
+            raise ValueError(f"{self.name}: only MinAtar games can be stepped in copies")
+        base = self.slots[index].env
+        game = base.game.env
+        freeway = base.game.env_name == "freeway"
+        reward = np.zeros(len(base.action_set), np.float64)
+        fatal = np.zeros(len(base.action_set), bool)
+        for a, game_action in enumerate(base.action_set):
+            twin = copy.deepcopy(game)
+            if game.random is base.game.random:
+                twin.random.rand()
+            reward[a], fatal[a] = twin.act(game_action)
+            if freeway:
+                fatal[a] |= _freeway_hit(game, twin, game_action, reward[a])
+        return reward, fatal

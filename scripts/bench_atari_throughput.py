@@ -26,16 +26,16 @@ import time
 
 import numpy as np
 import torch
-from benchlib import print_result, train_for
 
+from muzero.benchmarking import print_result, train_for
 from muzero.config import load_config
 from muzero.environment import build_network, make_game
 from muzero.networks.inference import NetworkSearch
 from muzero.replay.store import load_directory
 from muzero.runtime import configure_torch
 from muzero.training.learner import Learner, sample_batch
-from muzero.training.run import make_buffer
 from muzero.training.selfplay import SelfPlayActor
+from muzero.training.trainer import make_buffer
 
 
 def measure(config, device: str, moves: int, steps: int) -> dict:

@@ -18,12 +18,11 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from benchlib import checkpoints_with_times, print_result, train_for
 
+from muzero.benchmarking import checkpoints_with_times, first_at_cap, print_result, train_for
 from muzero.checkpoint import evaluation_state, load_checkpoint
 from muzero.config import load_config
 from muzero.environment import build_network, make_game
@@ -75,21 +74,6 @@ def score_checkpoint(
         if ok:
             row["mean_return"] = TARGET
     return row
-
-
-def first_at_cap(
-    checkpoints: list[tuple[float, Path]], score: Callable[[Path], dict], label: str = ""
-) -> tuple[list[dict], dict | None]:
-    """Score (seconds, path) checkpoints in order until the first whose episodes all reach the
-    cap; return the rows scored (each with its seconds) and that first row, or None."""
-    rows = []
-    for seconds, path in checkpoints:
-        row = score(path) | {"seconds": round(seconds, 1)}
-        rows.append(row)
-        print(json.dumps(row | ({"weights": label} if label else {})), file=sys.stderr)
-        if row.get("all_reach_500"):
-            return rows, row  # later checkpoints cannot change seconds_to_500
-    return rows, None
 
 
 def main() -> None:

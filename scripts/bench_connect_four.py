@@ -21,8 +21,7 @@ import json
 import sys
 from pathlib import Path
 
-from benchlib import checkpoints_with_times, print_result, train_for
-
+from muzero.benchmarking import checkpoints_with_times, print_result, train_for
 from muzero.evaluation.agent import load_agent
 from muzero.evaluation.matches import OpponentPlayer, SearchPlayer, evaluate_seats
 from muzero.runtime import configure_torch

@@ -11,15 +11,15 @@ import statistics
 import time
 
 import numpy as np
-from benchlib import print_result
 
 import games
+from muzero.benchmarking import print_result
 from muzero.config import load_config
 from muzero.environment import build_network
 from muzero.replay.records import GameRecord
 from muzero.runtime import configure_torch
 from muzero.training.learner import Learner, sample_batch
-from muzero.training.run import make_buffer
+from muzero.training.trainer import make_buffer
 
 
 def random_games(game_name: str, num_games: int, seed: int) -> list[GameRecord]:

@@ -24,8 +24,8 @@ import json
 from pathlib import Path
 
 import numpy as np
-from benchlib import print_result, train_for
 
+from muzero.benchmarking import print_result, train_for
 from muzero.checkpoint import evaluation_state, latest_checkpoint, load_checkpoint
 from muzero.config import load_config
 from muzero.environment import build_network, make_game

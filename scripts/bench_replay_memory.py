@@ -17,8 +17,8 @@ import json
 import os
 
 import numpy as np
-from benchlib import print_result
 
+from muzero.benchmarking import print_result
 from muzero.config import ReplayConfig
 from muzero.replay.buffer import ReplayBuffer
 from muzero.replay.records import GameRecord

@@ -34,8 +34,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchlib import print_result  # noqa: E402
-
+from muzero.benchmarking import print_result  # noqa: E402
 from muzero.config import SearchConfig  # noqa: E402
 from muzero.search import RecurrentInference, RootInference, search  # noqa: E402
 

@@ -13,9 +13,9 @@ import time
 
 import numpy as np
 import torch
-from benchlib import print_result
 
 import games
+from muzero.benchmarking import print_result
 from muzero.config import load_config
 from muzero.networks import MuZeroNetwork
 from muzero.networks.inference import NetworkSearch

@@ -23,8 +23,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from benchlib import print_result
 
+from muzero.benchmarking import print_result
 from muzero.replay.records import GameRecord
 from muzero.replay.store import GameWriter, read_games
 from muzero.runtime import configure_torch

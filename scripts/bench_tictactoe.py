@@ -21,8 +21,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from benchlib import checkpoints_with_times, print_result, train_for
 
+from muzero.benchmarking import checkpoints_with_times, print_result, train_for
 from muzero.checkpoint import evaluation_state, load_checkpoint
 from muzero.config import load_config
 from muzero.environment import build_network
@@ -30,7 +30,7 @@ from muzero.evaluation.matches import evaluate_both_seats, tictactoe_optimal_mov
 from muzero.networks.inference import NetworkSearch
 from muzero.runtime import configure_torch
 
-# The second target: a perfect checkpoint that also keeps the game-theoretic value in
+# The second target: a perfect checkpoint that also keeps the game-theoretic value in
 # this share of the reachable positions gives `seconds_to_target`.
 TARGET_OPTIMAL_MOVE_RATE = 0.99
 

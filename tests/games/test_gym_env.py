@@ -1,15 +1,10 @@
 """Single-agent gymnasium adapters: VectorGame semantics, truncation, Atari preprocessing."""
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 import games
 from games.gym_env import EnvSlot, GymnasiumGame
-
-sys.path.insert(0, str(Path(__file__).parents[2] / "scripts"))
 
 
 def test_cartpole_semantics_frozen_reset_and_truncation():
@@ -139,179 +134,60 @@ def test_life_loss_terminal_continues_the_game():
     assert done.all() and not game.truncated().any()
 
 
-def _minatar_env(name: str):
-    """A reset MinAtar env `name` without sticky actions, for the fatal-action probe's tests."""
-    import gymnasium
-    import minatar.gym
-
-    minatar.gym.register_envs()
-    env = gymnasium.make(name, sticky_action_prob=0.0)
-    env.reset(seed=0)
-    return env
+def _minatar_game(name: str, sticky_action_prob: float = 0.0) -> tuple[GymnasiumGame, object]:
+    """One MinAtar game through the adapter, and MinAtar's own game object inside it."""
+    game = games.make(name, 1, seed=0, sticky_action_prob=sticky_action_prob)
+    return game, game.slots[0].env.game.env
 
 
-def test_fatal_action_probe_finds_the_move_into_an_enemy():
-    """scripts/probe_fatal_actions.py: stepping copies of the game finds exactly the fatal moves."""
-    from probe_fatal_actions import pair_wins, step_outcomes
-
-    env = _minatar_env("MinAtar/Asterix-v0")
-    game = env.unwrapped.game.env
-    game.entities = [None] * 8
-    game.entities[4] = [4, 5, True, False]  # an enemy just left of the player at (5, 5)
-    game.spawn_timer = game.move_timer = 3  # nothing spawns or moves this frame
-    _, fatal = step_outcomes(env)
+def test_action_outcomes_find_the_move_into_an_enemy():
+    game, inner = _minatar_game("MinAtar/Asterix-v0")
+    inner.entities = [None] * 8
+    inner.entities[4] = [4, 5, True, False]  # an enemy just left of the player at (5, 5)
+    inner.spawn_timer = inner.move_timer = 3  # nothing spawns or moves this frame
+    _, fatal = game.action_outcomes(0)
     assert fatal.tolist() == [False, True, False, False, False, False]  # only 'l' (1) kills
-    assert game.entities[4] == [4, 5, True, False] and not game.terminal  # copies only
-    q = np.array([0.5, 0.2, 0.9, 0.1, 0.5, 0.5])
-    # The fatal action's 0.2 against the safe 0.5, 0.9, 0.1, 0.5, 0.5.
-    assert pair_wins(q, fatal) == [True, True, False, True, True]
-    game.entities[4] = [4, 5, True, True]  # gold there instead: 'l' collects it
-    reward, fatal = step_outcomes(env)
+    assert inner.entities[4] == [4, 5, True, False] and not inner.terminal  # copies only
+    inner.entities[4] = [4, 5, True, True]  # gold there instead: 'l' collects it
+    reward, fatal = game.action_outcomes(0)
     assert reward.tolist() == [0, 1, 0, 0, 0, 0] and not fatal.any()
 
 
-def test_fatal_action_probe_counts_freeway_hits():
-    """scripts/probe_fatal_actions.py: in Freeway the move into a car's square is the fatal one."""
-    from probe_fatal_actions import step_outcomes
-
-    env = _minatar_env("MinAtar/Freeway-v0")
-    game = env.unwrapped.game.env
+def test_action_outcomes_count_freeway_hits():
+    """In Freeway the move into a car's square is the fatal one."""
+    game, inner = _minatar_game("MinAtar/Freeway-v0")
     # [x, row, timer, speed]: every car waits 5 frames; one sits in the chicken's column.
-    game.cars = [[0, row, 5, 5] for row in range(1, 9)]
-    game.cars[7] = [4, 8, 5, 5]  # row 8, just above the chicken at the bottom (row 9)
-    game.pos, game.move_timer = 9, 0
-    _, fatal = step_outcomes(env)
+    inner.cars = [[0, row, 5, 5] for row in range(1, 9)]
+    inner.cars[7] = [4, 8, 5, 5]  # row 8, just above the chicken at the bottom (row 9)
+    inner.pos, inner.move_timer = 9, 0
+    _, fatal = game.action_outcomes(0)
     assert fatal.tolist() == [False, False, True, False, False, False]  # only 'u' (2) is hit
-    assert game.pos == 9 and game.cars[7] == [4, 8, 5, 5]  # copies only
-    game.pos = 7  # 'd' steps into the car; 'u' to row 6 is clear
-    _, fatal = step_outcomes(env)
+    assert inner.pos == 9 and inner.cars[7] == [4, 8, 5, 5]  # copies only
+    inner.pos = 7  # 'd' steps into the car; 'u' to row 6 is clear
+    _, fatal = game.action_outcomes(0)
     assert fatal.tolist() == [False, False, False, False, True, False]
-    game.move_timer = 2  # the chicken cannot move this frame: no move reaches the car
-    _, fatal = step_outcomes(env)
+    inner.move_timer = 2  # the chicken cannot move this frame: no move reaches the car
+    _, fatal = game.action_outcomes(0)
     assert not fatal.any()
 
 
-def test_fatal_action_probe_by_action_golden_values():
-    from probe_fatal_actions import by_action
-
-    fatal = [np.array([True, False, False]), np.array([True, True, False])]
-    q = [np.array([0.0, 1.0, 2.0]), np.array([1.0, 0.0, 4.0])]
-    assert by_action(fatal, q) == {
-        "fatal_rate_by_action": [1.0, 0.5, 0.0],
-        "q_mean_by_action": [0.5, 0.5, 3.0],
-    }
-    assert by_action([], []) == {"fatal_rate_by_action": None, "q_mean_by_action": None}
-
-
-def test_fatal_action_probe_reference_scores_golden_values():
-    """The state-blind reference (prior_auc), the per-action AUC and the Q by outcome."""
-    from probe_fatal_actions import auc_by_action, by_outcome, prior_auc, rank_auc
-
-    assert rank_auc(np.array([0.0, 1.0]), np.array([1.0, 2.0])) == 0.875  # 3 wins and a tie of 4
-    fatal = [np.array(m) for m in ([True, False, False], [True, True, False], [False, False, True])]
-    # Fatal rates [2/3, 1/3, 1/3]: the pairs score 2/2, 1.5/2 (a tie) and 0.5/2 (a loss, a tie).
-    assert prior_auc(fatal) == 4 / 6
-    assert prior_auc([]) is None
-    q = [np.array(v) for v in ([0.0, 1.0, 2.0], [1.0, 0.0, 4.0], [2.0, 0.0, 0.0])]
-    # Action 1 is fatal at the second point only: Q 0 against the safe 1 and 0 (a tie).
-    assert auc_by_action(fatal, q) == [1.0, 0.75, 1.0]
-    assert auc_by_action([np.array([True, False])], [np.array([0.0, 1.0])]) == [None, None]
-    out = by_outcome(
-        [np.array([True, False, False]), np.array([False, False, False])],
-        [np.array([1.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])],  # a fatal reward is "fatal"
-        [np.array([0.1, 2.0, 3.0]), np.array([4.0, 5.0, 6.0])],
-    )
-    assert out == {
-        "fatal": [0.1, None, None],
-        "reward": [4.0, 2.0, None],
-        "neither": [None, 5.0, 4.5],
-    }
+def test_action_outcomes_are_what_the_real_step_does():
+    """The copies replay the real step's random spawns: without sticky actions, the outcome
+    found for the action played is the step's own reward and end, at every state."""
+    game, _ = _minatar_game("MinAtar/Asterix-v0")
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(200):
+        reward, fatal = game.action_outcomes(0)
+        action = int(rng.integers(6))
+        got, done = game.step(np.array([action]))
+        assert (got[0], done[0]) == (reward[action], fatal[action])
+        if done[0]:
+            ends += 1
+            game.reset()
+    assert ends >= 2  # the ends were checked too, not only the quiet steps
 
 
-def test_offline_q_probe_scores_golden_values():
-    """scripts/offline_q_probe.py: the choice-point AUC, the pooled per-action AUC and the mean
-    Q of fatal, rewarded and other moves."""
-    from offline_q_probe import score_q
-
-    q = np.array([[0.0, 1.0], [1.0, 4.0], [2.0, 3.0]])
-    fatal = np.array([[True, False], [False, False], [False, True]])
-    reward = np.array([[0.0, 0.0], [0.0, 1.0], [0.0, 0.0]])
-    # Choice points: rows 0 (0 < 1, right) and 2 (3 < 2, wrong). Action 0: fatal Q 0 below both
-    # safe ones; action 1: fatal Q 3 against safe 1 and 4, one of two: (2 + 1) / 4 pairs.
-    assert score_q(q, fatal, reward) == {
-        "q_auc": 0.5,
-        "fatal_auc": 0.75,
-        "q_fatal": 1.5,
-        "q_reward": 4.0,
-        "q_neither": round(4 / 3, 4),
-    }
-    none = score_q(q, np.zeros_like(fatal), np.zeros_like(reward))
-    assert none["q_auc"] is None and none["fatal_auc"] is None and none["q_fatal"] is None
-
-
-def test_probe_scores_a_saved_dqn_as_its_q(tmp_path):
-    """probe_fatal_actions.py --dqn: a network saved by bench_dqn_minatar.py --save is scored by
-    its own Q-values, for both acting and the fatal-move comparison."""
-    import torch
-    from bench_dqn_minatar import QNetwork, to_planes
-    from probe_fatal_actions import DQNScorer
-
-    torch.manual_seed(0)
-    net = QNetwork(4, 6)
-    torch.save({"game": "asterix", "state_dict": net.state_dict()}, tmp_path / "dqn.pt")
-    scorer = DQNScorer(str(tmp_path / "dqn.pt"))
-    assert scorer.game.name == "MinAtar/Asterix-v0" and scorer.game.sticky_action_prob == 0.1
-    observation = np.random.default_rng(0).random((10, 10, 4)) < 0.2  # MinAtar's [H, W, C]
-    logits, q = scorer.scores(observation)
-    with torch.no_grad():
-        want = net(torch.from_numpy(to_planes(observation)).float()[None])[0].numpy()
-    np.testing.assert_allclose(q, want, rtol=1e-6)
-    np.testing.assert_array_equal(logits, q)
-
-
-def test_seaquest_probe_sees_which_shots_pay():
-    """scripts/probe_seaquest.py: firing pays only when the sub faces an enemy in its row and
-    can shoot; the game itself is not stepped."""
-    from probe_seaquest import fire_pays
-
-    env = _minatar_env("MinAtar/Seaquest-v0")
-    game = env.unwrapped.game.env
-    game.sub_x, game.sub_y, game.sub_or = 5, 3, False  # row 3, facing left
-    game.e_fish = [[1, 3, True, 5]]  # [x, row, moving right, move timer]: 4 columns to the left
-    assert fire_pays(game, horizon=10)
-    assert not fire_pays(game, horizon=3)  # the shot needs 4 frames to reach it
-    assert game.e_fish == [[1, 3, True, 5]] and game.f_bullets == []  # copies only
-    game.sub_or = True  # facing away from it
-    assert not fire_pays(game, horizon=10)
-    game.sub_or, game.shot_timer = False, 5  # reloading: 'fire' does nothing
-    assert not fire_pays(game, horizon=10)
-
-
-def test_seaquest_probe_end_causes_and_fire_summary_golden_values():
-    from probe_seaquest import end_cause, fire_summary
-
-    env = _minatar_env("MinAtar/Seaquest-v0")
-    game = env.unwrapped.game.env
-    assert end_cause(game, truncated=True) == "truncated"
-    game.terminal = True
-    assert end_cause(game, truncated=False) == "surfaced"  # reset leaves the sub at row 0
-    game.sub_y, game.oxygen = 4, 0
-    assert end_cause(game, truncated=False) == "oxygen"
-    game.oxygen = 120
-    assert end_cause(game, truncated=False) == "hit"
-    out = fire_summary(
-        np.array([True, False, False, True]),
-        np.array([True, False, True, False]),
-        np.array([0.5, 0.1, 0.2, 0.3]),
-    )
-    assert out == {
-        "ready_states": 4,
-        "shootable": 2,
-        "fire_rate_shootable": 0.5,
-        "fire_rate_other": 0.5,
-        "q_fire_gain_shootable": 0.4,
-        "q_fire_gain_other": 0.15,
-        "fire_q_auc": 1.0,  # both shootable gains above both others
-    }
-    none = fire_summary(np.array([False]), np.array([False]), np.array([0.0]))
-    assert none["fire_rate_shootable"] is None and none["fire_q_auc"] is None
+def test_action_outcomes_need_a_minatar_game():
+    with pytest.raises(ValueError, match="CartPole-v1: only MinAtar games"):
+        games.make("CartPole-v1", 1).action_outcomes(0)

@@ -1,5 +1,5 @@
-"""scripts/benchlib.py: the machine description every benchmark prints beside its figures, and
-how a benchmark stops the training it runs."""
+"""muzero.benchmarking: the machine description every benchmark prints beside its figures, how a
+benchmark stops the training it runs, and the first checkpoint whose episodes reach the cap."""
 
 import json
 import os
@@ -11,8 +11,7 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
-from benchlib import machine_info, print_result, wait_or_stop  # noqa: E402
+from muzero.benchmarking import first_at_cap, machine_info, print_result, wait_or_stop
 
 X86 = """processor\t: 0
 vendor_id\t: AuthenticAMD
@@ -84,3 +83,31 @@ def test_training_that_fails_is_reported(tmp_path):
     process = subprocess.Popen([sys.executable, "-c", "raise SystemExit(3)"])
     with pytest.raises(SystemExit, match="status 3"):
         wait_or_stop(process, tmp_path, max_seconds=30)
+
+
+def scorer(results: dict[str, bool], scored: list[str]):
+    def score(path: Path) -> dict:
+        scored.append(path.name)
+        return {"step": int(path.name), "all_reach_500": results[path.name]}
+
+    return score
+
+
+def test_scoring_stops_at_the_first_checkpoint_at_the_cap_and_keeps_its_seconds(capsys):
+    scored: list[str] = []
+    score = scorer({"0": False, "250": True, "500": True}, scored)
+    checkpoints = [(1.04, Path("0")), (2.26, Path("250")), (3.5, Path("500"))]
+    rows, hit = first_at_cap(checkpoints, score, "live")
+    assert scored == ["0", "250"]  # a later checkpoint cannot make seconds_to_500 earlier
+    assert hit == {"step": 250, "all_reach_500": True, "seconds": 2.3}
+    assert [r["seconds"] for r in rows] == [1.0, 2.3]
+    logged = [json.loads(line) for line in capsys.readouterr().err.splitlines()]
+    assert [(r["step"], r["weights"]) for r in logged] == [(0, "live"), (250, "live")]
+
+
+def test_no_checkpoint_at_the_cap_scores_them_all_and_gives_none(capsys):
+    scored: list[str] = []
+    score = scorer({"0": False, "250": False}, scored)
+    rows, hit = first_at_cap([(1.0, Path("0")), (2.0, Path("250"))], score)
+    assert hit is None and scored == ["0", "250"] and len(rows) == 2
+    assert all("weights" not in json.loads(line) for line in capsys.readouterr().err.splitlines())

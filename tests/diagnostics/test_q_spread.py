@@ -1,19 +1,17 @@
-"""scripts/q_spread.py: the spread of the model's one-step Q-values across actions."""
+"""The Q-spread report: the spread of the model's one-step Q-values across actions."""
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-sys.path.insert(0, str(Path(__file__).parent.parent / "scripts"))
-from q_spread import one_step_q, per_action, q_spread, sample_positions  # noqa: E402
-
-from muzero.config import NetworkConfig  # noqa: E402
-from muzero.networks import MuZeroNetwork  # noqa: E402
-from muzero.replay.records import GameRecord  # noqa: E402
+from muzero.config import NetworkConfig
+from muzero.diagnostics import one_step
+from muzero.diagnostics.one_step import one_step_q
+from muzero.diagnostics.q_spread import per_action, q_spread, sample_positions
+from muzero.networks import MuZeroNetwork
+from muzero.replay.records import GameRecord
 
 
 def test_golden_spread_entropies_and_agreement():
@@ -98,3 +96,42 @@ def test_one_step_q_is_reward_plus_discounted_value_of_each_action():
             np.testing.assert_allclose(q[:, a], step.reward + 0.9 * step.value, rtol=1e-5)
     np.testing.assert_allclose(logits, root.policy_logits, rtol=1e-5)
     assert np.ptp(q) > 0  # the check above compared something
+    # Two players: the child's value is the opponent's, so it counts against the mover.
+    _, q2 = one_step_q(network, observation, discount=0.9, two_player=True)
+    with torch.no_grad():
+        step = network.recurrent_inference(root.hidden, torch.full((2,), 1))
+    np.testing.assert_allclose(q2[:, 1], step.reward - 0.9 * step.value, rtol=1e-5)
+
+
+def test_one_step_q_in_chunks_matches_one_pass(monkeypatch):
+    torch.manual_seed(1)
+    network = MuZeroNetwork((4,), 3, NetworkConfig(hidden_size=8, num_layers=1)).eval()
+    for p in network.parameters():
+        torch.nn.init.normal_(p, std=0.5)
+    observation = np.random.default_rng(1).normal(size=(5, 4)).astype(np.float32)
+    logits, q = one_step_q(network, observation, discount=0.9)
+    monkeypatch.setattr(one_step, "CHUNK", 2)  # chunks of 2, 2 and 1 positions
+    chunked_logits, chunked_q = one_step_q(network, observation, discount=0.9)
+    np.testing.assert_allclose(chunked_q, q, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(chunked_logits, logits, rtol=1e-5, atol=1e-6)
+    assert np.ptp(q) > 0
+
+
+def test_stacked_positions_hold_the_record_history():
+    # Frames [T, 1, 1, 1] hold 10 + t; actions are t: a stack of 2 is [frame t-1, frame t,
+    # the action before frame t-1, the action before frame t], zero before the record starts.
+    length = 4
+    frames = (10 + np.arange(length, dtype=np.float32)).reshape(length, 1, 1, 1)
+    stacked = GameRecord(
+        observations=frames,
+        actions=np.arange(length, dtype=np.int64),
+        rewards=np.zeros(length, np.float32),
+        to_play=np.zeros(length, np.int8),
+        legal_masks=np.ones((length, 2), bool),
+        root_values=np.zeros(length, np.float32),
+        policy_targets=np.full((length, 2), 0.5, np.float32),
+    )
+    obs, _, _ = sample_positions([stacked], 10, np.random.default_rng(0), stack=2)
+    assert obs.shape == (4, 4, 1, 1)
+    rows = {tuple(o) for o in obs[:, :, 0, 0].astype(int).tolist()}
+    assert rows == {(0, 10, 0, 0), (10, 11, 0, 0), (11, 12, 0, 1), (12, 13, 1, 2)}

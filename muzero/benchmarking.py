@@ -1,7 +1,8 @@
-"""Shared pieces of the benchmarks: train with the real CLI for a wall-time budget, and say on
-which machine a figure was measured.
+"""What the benchmarks in scripts/ share: train with the real CLI for a wall-time budget, find
+the first checkpoint that reached a target, and say on which machine a figure was measured.
 
-Imported by the bench_*.py scripts beside it (a script's own folder is on sys.path).
+Every benchmark prints its result as one JSON object on its last line (`print_result`), with the
+machine beside the figures.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 
@@ -40,9 +42,8 @@ def train_for(
 def wait_or_stop(process: subprocess.Popen, run_dir: Path, max_seconds: float) -> None:
     """Wait up to `max_seconds` for the training `process`, then stop it by the run's STOP file.
 
-    A SIGTERM or Ctrl-C of the benchmark stops the training the same way before exiting: a kill
-    of the benchmark's process alone (`pkill -f bench_minatar`) used to leave the learner and its
-    actors running.
+    A SIGTERM or Ctrl-C of the benchmark stops the training the same way before exiting, so that
+    killing the benchmark's process alone does not leave the learner and its actors running.
     """
 
     def interrupt(signum, frame):
@@ -71,6 +72,24 @@ def checkpoints_with_times(run_dir: Path, start: float) -> list[tuple[float, Pat
         (run_dir / "checkpoints").glob("checkpoint-*.pt"), key=lambda p: int(p.stem.split("-")[-1])
     )
     return [(os.path.getmtime(p) - start, p) for p in paths]
+
+
+def first_at_cap(
+    checkpoints: list[tuple[float, Path]], score: Callable[[Path], dict], label: str = ""
+) -> tuple[list[dict], dict | None]:
+    """Score (seconds, path) checkpoints in order until the first whose row says
+    `all_reach_500`; return the rows scored (each with its seconds) and that first row, or None.
+
+    Each row is also logged to stderr as a JSON line, with `weights: label` when a label is given.
+    """
+    rows = []
+    for seconds, path in checkpoints:
+        row = score(path) | {"seconds": round(seconds, 1)}
+        rows.append(row)
+        print(json.dumps(row | ({"weights": label} if label else {})), file=sys.stderr)
+        if row.get("all_reach_500"):
+            return rows, row  # later checkpoints cannot make the time to the cap earlier
+    return rows, None
 
 
 # The widest vector extension a CPU offers, best first: conv and matmul speed follow it.
@@ -112,20 +131,3 @@ def machine_info(cpuinfo: str | None = None) -> dict[str, object]:
 def print_result(result: dict) -> None:
     """Print a benchmark's result as its last line of output: one JSON object, with `machine`."""
     print(json.dumps({**result, "machine": machine_info()}))
-
-
-def read_last_segments(run_dir: str | Path, segments: int) -> tuple[list, int]:
-    """(the game records, the number of files) of a run's last `segments` replay segment files;
-    each file's problems are printed as warnings, and a run without segments exits."""
-    from muzero.replay.store import read_games
-
-    paths = sorted(Path(run_dir, "replay").glob("*.mcap"))[-segments:]
-    if not paths:
-        raise SystemExit(f"{run_dir}: no segment files under replay/")
-    records = []
-    for path in paths:
-        result = read_games(str(path))
-        for problem in result.problems:
-            print(f"warning: {problem}")
-        records += result.games
-    return records, len(paths)
