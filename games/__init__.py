@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from games.base import BoardVectorGame, ObservationEncoder, VectorGame, unknown_name_error
-from games.registry import BOARD_GAMES, GameSpec, known_names, lookup, spec
+from games.registry import BOARD_GAMES, GameSpec, known_names, lookup, register, spec
 
 __all__ = [
     "BACKENDS",
@@ -24,6 +24,7 @@ __all__ = [
     "lookup",
     "make",
     "observation_encoder",
+    "register",
     "spec",
 ]
 

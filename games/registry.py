@@ -2,7 +2,8 @@
 boards and moves, and the opponents it can be played against.
 
 Callers ask the registry (`spec(name)`, `lookup(name)`) instead of testing a game's name, so a new
-game is one adapter module plus one `GameSpec` here. Board games are listed by name; every
+game is one adapter module plus one `GameSpec` here, or, from outside the package, one
+`register(GameSpec(...))` call (docs/extending.md). Board games are listed by name; every
 gymnasium id that `games.gym_env` adapts (classic control, MinAtar, ALE) shares one single-agent
 spec. Modules behind a spec are imported only when a field is used, so reading the registry does
 not import pettingzoo, OpenSpiel or gymnasium.
@@ -142,55 +143,74 @@ def action_id_help(legal: np.ndarray, shown: int = 40) -> str:
     return f"legal moves (action ids): {text}{more}"
 
 
-_RANDOM = {"random": _no_argument(_random)}
+# The uniformly random opponent, which takes no argument: every board game's "random".
+random_opponent: OpponentFactory = _no_argument(_random)
+_RANDOM = {"random": random_opponent}
 
-BOARD_GAMES: Mapping[str, GameSpec] = MappingProxyType(
-    {
-        "tictactoe": GameSpec(
-            "tictactoe",
-            num_players=2,
-            backends=("fast", "pettingzoo"),
-            kernel=_lazy("games.tictactoe:TicTacToe"),
-            encode_observation=_lazy("games.tictactoe:encode_observation"),
-            player_marks=("x", "o"),
-            replays_moves=True,
-            move_help=tictactoe_move_help,
-            opponents={
-                **_RANDOM,
-                "perfect": _no_argument(_perfect_tictactoe),
-                "mcts": _mcts("tictactoe"),
-            },
-        ),
-        "connect_four": GameSpec(
-            "connect_four",
-            num_players=2,
-            backends=("fast", "pettingzoo"),
-            kernel=_lazy("games.connect_four:ConnectFour"),
-            encode_observation=_lazy("games.connect_four:encode_observation"),
-            player_marks=("x", "o"),
-            replays_moves=True,
-            move_help=column_move_help,
-            opponents={**_RANDOM, "alphabeta": _alphabeta, "mcts": _mcts("connect_four")},
-        ),
-        "go": GameSpec(
-            "go",
-            num_players=2,
-            backends=("pettingzoo",),
-            encode_observation=_lazy("games.pettingzoo_board:encode_observation"),
-            opponents=_RANDOM,
-        ),
-        "chess": GameSpec(
-            "chess",
-            num_players=2,
-            backends=("pettingzoo",),
-            encode_observation=_lazy("games.pettingzoo_board:encode_observation"),
-            opponents=_RANDOM,
-        ),
-    }
-)
+# The built-in board games, and those that `register` adds.
+_BOARD_GAMES: dict[str, GameSpec] = {
+    "tictactoe": GameSpec(
+        "tictactoe",
+        num_players=2,
+        backends=("fast", "pettingzoo"),
+        kernel=_lazy("games.tictactoe:TicTacToe"),
+        encode_observation=_lazy("games.tictactoe:encode_observation"),
+        player_marks=("x", "o"),
+        replays_moves=True,
+        move_help=tictactoe_move_help,
+        opponents={
+            **_RANDOM,
+            "perfect": _no_argument(_perfect_tictactoe),
+            "mcts": _mcts("tictactoe"),
+        },
+    ),
+    "connect_four": GameSpec(
+        "connect_four",
+        num_players=2,
+        backends=("fast", "pettingzoo"),
+        kernel=_lazy("games.connect_four:ConnectFour"),
+        encode_observation=_lazy("games.connect_four:encode_observation"),
+        player_marks=("x", "o"),
+        replays_moves=True,
+        move_help=column_move_help,
+        opponents={**_RANDOM, "alphabeta": _alphabeta, "mcts": _mcts("connect_four")},
+    ),
+    "go": GameSpec(
+        "go",
+        num_players=2,
+        backends=("pettingzoo",),
+        encode_observation=_lazy("games.pettingzoo_board:encode_observation"),
+        opponents=_RANDOM,
+    ),
+    "chess": GameSpec(
+        "chess",
+        num_players=2,
+        backends=("pettingzoo",),
+        encode_observation=_lazy("games.pettingzoo_board:encode_observation"),
+        opponents=_RANDOM,
+    ),
+}
+BOARD_GAMES: Mapping[str, GameSpec] = MappingProxyType(_BOARD_GAMES)
 
 # Every gymnasium id: one player, observations encoded by the adapter's own frame processing.
 GYMNASIUM = GameSpec("gymnasium", num_players=1, backends=("gymnasium",))
+
+
+def register(spec: GameSpec) -> None:
+    """Add a two-player game built by its numpy kernel; a name already taken raises ValueError."""
+    if lookup(spec.name) is not None:
+        raise ValueError(f"a game named {spec.name!r} is already registered")
+    if spec.num_players != 2:
+        raise ValueError(
+            f"{spec.name}: register() takes two-player games, got num_players = "
+            f"{spec.num_players} (single-agent games are the gymnasium ids)"
+        )
+    if "fast" not in spec.backends or spec.kernel is None:
+        raise ValueError(
+            f"{spec.name}: a registered game is built by its numpy kernel: give "
+            "backends=('fast',) and kernel=(num_envs, seed=...) -> VectorGame"
+        )
+    _BOARD_GAMES[spec.name] = spec
 
 
 def lookup(name: str) -> GameSpec | None:
