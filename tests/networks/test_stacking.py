@@ -14,8 +14,8 @@ from muzero.networks.stacking import (
 )
 from muzero.replay.buffer import ReplayBuffer
 from muzero.replay.records import GameRecord
-from muzero.training.run import make_buffer
 from muzero.training.selfplay import SelfPlayActor
+from muzero.training.trainer import make_buffer
 
 
 def test_golden_stack():

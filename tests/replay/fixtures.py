@@ -1,4 +1,4 @@
-"""Games for the replay viewer tests, written with GameWriter (no training)."""
+"""Games for the log tools' tests, written with GameWriter (no training)."""
 
 from __future__ import annotations
 
@@ -63,6 +63,18 @@ def three_games() -> list[GameRecord]:
         tictactoe_game(O_WINS, "a0-1", 1_700_000_001.0, 200),
         tictactoe_game(DRAW, "a0-2", 1_700_000_002.0, 300),
     ]
+
+
+def image_game(steps: int) -> GameRecord:
+    """A MinAtar-like game: [4, 10, 10] bool planes, plane 1 set at pixel (0, 0)."""
+    record = tictactoe_game(X_WINS[:steps], "img")
+    obs = np.zeros((steps, 4, 10, 10), np.bool_)
+    obs[:, 1, 0, 0] = True
+    obs[:, 3, 5, 5] = True
+    record.observations = obs
+    record.game = "minatar"
+    record.to_play[:] = 0
+    return record
 
 
 def write_run(root: Path, records: list[GameRecord], **kwargs) -> Path:

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from muzero.replay.foxglove import (
+from muzero.replay.store import ARRAYS_ENCODING, GameWriter, read_games
+from muzero.replay.store.foxglove import (
     PALETTE,
     RAW_IMAGE_SCHEMA,
     decode_raw_image,
@@ -21,7 +22,6 @@ from muzero.replay.foxglove import (
     raw_image_message,
     schema_errors,
 )
-from muzero.replay.store import ARRAYS_ENCODING, GameWriter, read_games
 from tests.replay.test_store import make_game
 
 

@@ -19,7 +19,6 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message
 from mcap.stream_reader import StreamReader
 
-from muzero.replay import store
 from muzero.replay.records import ARRAY_FIELDS, OPTIONAL_STEP_DTYPES, GameRecord
 from muzero.replay.store import (
     DirectoryTailer,
@@ -29,6 +28,8 @@ from muzero.replay.store import (
     read_games,
     read_metadata,
 )
+from muzero.replay.store import reader as store_reader
+from muzero.replay.store import writer as store_writer
 
 META = {"config": '[game]\nname = "tictactoe"\n', "code_version": "abc1234"}
 
@@ -70,7 +71,7 @@ def make_game(index: int, kind: str = "tictactoe", length: int | None = None) ->
         terminated=index % 3 != 0,
         created=1_700_000_000.25 + index,
         explored=explored if explored is not None and explored.any() else None,
-        # Some games carry f's root values (newer actors), others not (older files).
+        # Some games carry f's root values, others not (the field is optional).
         network_values=rng.uniform(-1, 1, steps).astype(np.float32) if index % 3 == 1 else None,
     )
 
@@ -227,7 +228,7 @@ def test_optional_array_in_only_some_blocks_skips_that_game(
     """A game whose blocks disagree on an optional array is reported, not half loaded."""
     game = make_game(7, "minatar", length=40)
     assert game.network_values is not None
-    original = store._encode_block
+    original = store_writer.encode_block
 
     def drop_from_later_blocks(record: GameRecord, start: int, stop: int) -> bytes:
         if start == 0 or record.game_id != "minatar-7":
@@ -235,7 +236,7 @@ def test_optional_array_in_only_some_blocks_skips_that_game(
         plain = GameRecord(**{**vars(record), "network_values": None})
         return original(plain, start, stop)
 
-    monkeypatch.setattr(store, "_encode_block", drop_from_later_blocks)
+    monkeypatch.setattr(store_writer, "encode_block", drop_from_later_blocks)
     (path,) = write_games(tmp_path, [game, make_game(4, "minatar")], block_bytes=2048)
     result = read_games(path)
     assert [g.game_id for g in result.games] == ["minatar-4"], result.problems
@@ -331,7 +332,7 @@ def test_failed_write_abandons_the_segment_but_keeps_earlier_games(
     writer = GameWriter(tmp_path, "actor0", META, block_bytes=512)
     writer.write(make_game(0, "minatar", length=20))
     first = writer.path
-    original = store._encode_block
+    original = store_writer.encode_block
     calls: list[int] = []
 
     def fail_on_third_block(*args: Any) -> bytes:
@@ -340,7 +341,7 @@ def test_failed_write_abandons_the_segment_but_keeps_earlier_games(
             raise OSError("No space left on device")
         return original(*args)
 
-    monkeypatch.setattr(store, "_encode_block", fail_on_third_block)
+    monkeypatch.setattr(store_writer, "encode_block", fail_on_third_block)
     with pytest.raises(StoreError, match="No space left"):
         writer.write(make_game(1, "minatar", length=20))
     monkeypatch.undo()
@@ -483,7 +484,7 @@ def test_chunk_walk_decodes_only_arrays_and_game_messages(tmp_path: Path) -> Non
     # Neither message would decode as a game summary: reading them would record a problem.
     junk = Message(channel_id=1, log_time=0, data=b"not json", publish_time=0, sequence=0)
     unknown = Message(channel_id=7, log_time=0, data=b"{", publish_time=0, sequence=0)
-    scanner = store._Scanner(str(tmp_path / "x.mcap"))
+    scanner = store_reader.SegmentScanner(str(tmp_path / "x.mcap"))
     games: list[GameRecord] = []
     scanner._handle_chunk(_chunk([step, game, junk, unknown]), games)
     assert scanner.topics == {1: "/step", 2: "/game"}

@@ -104,7 +104,7 @@ def test_learner_averages_after_each_step_and_only_when_asked():
 def test_checkpoints_carry_the_average_and_evaluation_plays_it(tmp_path):
     """Saved every checkpoint, restored on resume, and what evaluation and agents load."""
     run_dir = tmp_path / "run"
-    session = run_training(
+    trainer = run_training(
         small_config("training.training_steps=40", "training.ema_decay=0.9"), run_dir, sync=True
     )
     payload = load_checkpoint(latest_checkpoint(run_dir / "checkpoints"))
@@ -121,7 +121,7 @@ def test_checkpoints_carry_the_average_and_evaluation_plays_it(tmp_path):
         assert torch.equal(averaged.network.state_dict()[k], saved["model"][k])
         assert torch.equal(live.network.state_dict()[k], payload["model"][k])
     # The in-training evaluation plays a copy with the averaged weights, not the live network.
-    assert session._evaluation_network() is not session.network
+    assert trainer._evaluation_network() is not trainer.network
 
     resumed = run_training(
         None, sync=True, resume=run_dir, overrides=["training.training_steps=50"]
@@ -130,9 +130,9 @@ def test_checkpoints_carry_the_average_and_evaluation_plays_it(tmp_path):
 
 
 def test_without_averaging_checkpoints_and_agents_use_the_live_weights(tmp_path):
-    session = run_training(small_config("training.training_steps=20"), tmp_path / "r", sync=True)
+    trainer = run_training(small_config("training.training_steps=20"), tmp_path / "r", sync=True)
     payload = load_checkpoint(latest_checkpoint(tmp_path / "r" / "checkpoints"))
     assert "average" not in payload
     assert evaluation_state(payload) is payload["model"]
     assert not agent_from_payload(payload).averaged
-    assert session._evaluation_network() is session.network
+    assert trainer._evaluation_network() is trainer.network

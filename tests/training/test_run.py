@@ -44,14 +44,14 @@ def test_sync_run_lowers_the_loss_and_writes_everything(tmp_path):
     # Without the config's symmetry augmentation, whose harder targets slow the first 150 steps'
     # drop to about 0.8x (the other tests here keep it on).
     config = small_config("training.training_steps=150", "replay.augment_symmetries=false")
-    session = run_training(config, run_dir, sync=True)
-    assert session.learner.step == 150
+    trainer = run_training(config, run_dir, sync=True)
+    assert trainer.learner.step == 150
     losses = [m["loss"] for m in read_metrics(run_dir) if "loss" in m]
     assert sum(losses[-10:]) / 10 < 0.8 * sum(losses[:10]) / 10
     assert load_checkpoint(latest_checkpoint(run_dir / "checkpoints"))["step"] == 150
     records, warnings = load_directory(run_dir / "replay")
-    assert not warnings and len(records) == session.games_seen > 0
-    assert load_config(run_dir / "config.toml") == session.config
+    assert not warnings and len(records) == trainer.games_seen > 0
+    assert load_config(run_dir / "config.toml") == trainer.config
 
 
 def test_prioritized_run_logs_the_effective_sample_fraction(tmp_path):
@@ -77,8 +77,8 @@ def test_sync_run_with_the_consistency_loss(tmp_path):
         "network.projection_size=32",
         "training.consistency_loss_weight=2.0",
     )
-    session = run_training(config, tmp_path / "run", sync=True)
-    assert session.learner.step == 100
+    trainer = run_training(config, tmp_path / "run", sync=True)
+    assert trainer.learner.step == 100
     consistency = [m["consistency_loss"] for m in read_metrics(tmp_path / "run") if "loss" in m]
     assert len(consistency) >= 100 and all(-1.0 <= c <= 1.0 for c in consistency)
     # Mean cosine similarity from about 0 to over 0.2 (0.3 measured) in 100 steps.
@@ -147,14 +147,14 @@ def test_viewing_channels_follow_the_selfplay_config(tmp_path, step_records, ima
         f"selfplay.step_records={step_records}",
         f"selfplay.images={images}",
     )
-    session = run_training(config, tmp_path / "run", sync=True)
+    trainer = run_training(config, tmp_path / "run", sync=True)
     segments = sorted((tmp_path / "run" / "replay").glob("*.mcap"))
     assert segments
     with open(segments[0], "rb") as f:
         summary = make_reader(f).get_summary()
     assert {c.topic for c in summary.channels.values()} == topics
     records, warnings = load_directory(tmp_path / "run" / "replay")
-    assert not warnings and len(records) == session.games_seen > 0
+    assert not warnings and len(records) == trainer.games_seen > 0
 
 
 def test_existing_run_dir_is_not_overwritten(tmp_path, capsys):

@@ -11,7 +11,8 @@ from muzero.environment import build_network, make_game
 from muzero.evaluation.matches import evaluate_episodes
 from muzero.networks.inference import NetworkSearch
 from muzero.replay.targets import n_step_values, ply_discount
-from muzero.training.run import config_warnings, evaluation_game_config, run_training
+from muzero.training.run import config_warnings, run_training
+from muzero.training.trainer import evaluation_game_config
 
 CARTPOLE = Path(__file__).parents[2] / "configs" / "cartpole.toml"
 
@@ -85,14 +86,14 @@ def test_cartpole_sync_run_lowers_the_loss_and_evaluates(tmp_path, bootstrap):
         ],
     )
     run_dir = tmp_path / "run"
-    session = run_training(config, run_dir, sync=True)
-    assert session.learner.step == 120
+    trainer = run_training(config, run_dir, sync=True)
+    assert trainer.learner.step == 120
     metrics = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     losses = [m["loss"] for m in metrics if "loss" in m]
     assert np.mean(losses[-10:]) < 0.9 * np.mean(losses[:10])
     evaluations = [m for m in metrics if "eval_mean_return" in m]
     assert evaluations and all(m["eval_max_return"] <= 6 for m in evaluations)
     if bootstrap == "target":  # theta^- was made at the first step and refreshed at 50 and 100
-        assert session.learner._target_step == 100
+        assert trainer.learner._target_step == 100
     else:
-        assert session.learner.target_network is None
+        assert trainer.learner.target_network is None

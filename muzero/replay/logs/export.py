@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from muzero.replay.store import GameWriter, StoreError
-from muzero.replay.viewer import GameView, image_frames
+from muzero.replay.logs.frames import GameView, image_frames
+from muzero.replay.store import RESERVED_METADATA_KEYS, GameWriter, StoreError
 
 _BACKGROUND = (255, 255, 255)
 _INK = (0, 0, 0)
@@ -99,8 +99,7 @@ def export_mcap(
     a replay store segment (``muzero replay`` reads it back)."""
     path = Path(path)
     interval = int(1e9 / fps) if fps > 0 else 100_000_000
-    keep = {k: v for k, v in metadata.items() if k not in ("format_version", "created", "actor",
-                                                           "segment")}  # fmt: skip
+    keep = {k: v for k, v in metadata.items() if k not in RESERVED_METADATA_KEYS}
     try:
         with tempfile.TemporaryDirectory(dir=path.parent if str(path.parent) else ".") as tmp:
             with GameWriter(

@@ -14,11 +14,11 @@ from muzero.cli import main
 from muzero.config import load_config
 from muzero.environment import build_network
 from muzero.networks.network import NetworkOutput
-from muzero.replay.diagnose import diagnose, format_diagnosis, load_model, plot_errors
+from muzero.replay.logs.diagnose import diagnose, format_diagnosis, load_model, plot_errors
 from muzero.replay.records import GameRecord
 from tests.replay.fixtures import X_WINS, tictactoe_game, write_run
 
-CONFIG = Path(__file__).parents[2] / "configs" / "tictactoe.toml"
+CONFIG = Path(__file__).parents[3] / "configs" / "tictactoe.toml"
 nan = np.nan
 
 

@@ -1,0 +1,2 @@
+"""The replay store's log tools: listing, frames, stepping, following, diagnosis, export,
+and the `muzero replay` command."""

@@ -1,0 +1,54 @@
+"""`muzero train CONFIG` and `muzero train --resume RUN_DIR`: start or continue a training run."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from muzero.config import ConfigError, load_config
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The `muzero train` arguments."""
+    parser.add_argument("config", nargs="?", help="a config file, e.g. configs/tictactoe.toml")
+    parser.add_argument(
+        "--run-dir",
+        type=Path,
+        default=None,
+        help="where the run lives (default runs/<config name>-<date-time>)",
+    )
+    parser.add_argument(
+        "--sync",
+        action="store_true",
+        help="self-play and training in turns in one process (reproducible)",
+    )
+    parser.add_argument(
+        "--resume", metavar="RUN_DIR", default=None, help="continue a stopped or killed run"
+    )
+    parser.add_argument("--seed", type=int, default=None, help="override the config's seed")
+    parser.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a config value, e.g. --set search.num_simulations=50",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run `muzero train`: a new run from CONFIG, or the run in --resume, until its last step."""
+    # Torch and the games load here, not at import, so that `muzero --help` starts fast.
+    from muzero.training.run import run_training
+
+    overrides = list(args.set or [])
+    if args.seed is not None:
+        overrides.append(f"seed={args.seed}")
+    if args.resume is not None:
+        if args.config is not None:
+            raise ConfigError("give either CONFIG or --resume RUN_DIR, not both")
+        run_training(None, sync=args.sync, resume=Path(args.resume), overrides=overrides)
+        return 0
+    if args.config is None:
+        raise ConfigError("missing CONFIG: e.g. `muzero train configs/tictactoe.toml`")
+    config = load_config(args.config, overrides)
+    run_training(config, run_dir=args.run_dir, sync=args.sync)
+    return 0
