@@ -17,6 +17,7 @@ The default cell is a TOML value; parsed, it must equal the dataclass default wi
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import re
 import sys
 from pathlib import Path
@@ -133,20 +134,60 @@ def _defines(path: Path, name: str) -> bool:
     return re.search(pattern, path.read_text(encoding="utf-8"), re.MULTILINE) is not None
 
 
-def test_fidelity_doc_cites_files_and_names_that_exist():
-    refs = re.findall(
-        r"`((?:muzero|games|tests|scripts|configs)/[\w/.]+?)(?:::(\w+))?`",
-        FIDELITY_DOC.read_text(encoding="utf-8"),
-    )
-    assert len(refs) > 50
+DOCS = (ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")))
+_PATH_REF = re.compile(r"`((?:muzero|games|tests|scripts|configs)/[\w/.-]+?)(?:::(\w+))?`")
+# Dotted references to modules and their members; `muzero.Game` (a schema name) is not one.
+_MODULE_REF = re.compile(r"`((?:muzero|games)\.[a-z_]\w*(?:\.\w+)*)`")
+
+
+def missing_paths(markdown: str) -> list[str]:
+    """The `dir/file.py` and `file.py::name` references of `markdown` that are not there."""
     missing = []
-    for rel, name in refs:
-        path = ROOT / rel
+    for rel, name in _PATH_REF.findall(markdown):
+        path = ROOT / rel.rstrip("/")
         if not path.exists():
             missing.append(rel)
         elif name and not _defines(path, name):
             missing.append(f"{rel}::{name}")
-    assert not missing, "docs/fidelity.md cites what is not there:\n" + "\n".join(missing)
+    return missing
+
+
+def missing_modules(markdown: str) -> list[str]:
+    """The `muzero.module.member` references of `markdown` that do not import or resolve."""
+    missing = []
+    for dotted in _MODULE_REF.findall(markdown):
+        parts = dotted.split(".")
+        for split in range(len(parts), 0, -1):
+            try:
+                found: object = importlib.import_module(".".join(parts[:split]))
+            except ImportError:
+                continue
+            for attribute in parts[split:]:
+                found = getattr(found, attribute, None)
+            break
+        else:
+            found = None
+        if found is None:
+            missing.append(dotted)
+    return missing
+
+
+def test_reference_checks_golden():
+    text = "`muzero/cli.py` `muzero/nowhere.py` `muzero/cli.py::main` `muzero/cli.py::nope`"
+    assert missing_paths(text) == ["muzero/nowhere.py", "muzero/cli.py::nope"]
+    text = "`muzero.cli.main` `muzero.cli.nope` `muzero.nowhere` `muzero.Game`"
+    assert missing_modules(text) == ["muzero.cli.nope", "muzero.nowhere"]
+
+
+def test_fidelity_doc_cites_many_places():
+    assert len(_PATH_REF.findall(FIDELITY_DOC.read_text(encoding="utf-8"))) > 50
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_docs_cite_files_names_and_modules_that_exist(doc):
+    text = doc.read_text(encoding="utf-8")
+    missing = missing_paths(text) + missing_modules(text)
+    assert not missing, f"{doc.name} cites what is not there:\n" + "\n".join(missing)
 
 
 # --- docs/configuration.md ------------------------------------------------------------------------
@@ -209,7 +250,7 @@ def test_configuration_doc_has_one_row_per_key_with_its_default():
     assert not wrong, "defaults that differ:\n" + "\n".join(wrong)
 
 
-@pytest.mark.parametrize("doc", [FIDELITY_DOC, CONFIG_DOC], ids=lambda p: p.name)
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
 def test_docs_hold_current_facts_only(doc):
     text = doc.read_text(encoding="utf-8")
     assert not re.search(r"\bsessions?\b", text, re.IGNORECASE)
