@@ -195,14 +195,14 @@ def add_play_arguments(parser: argparse.ArgumentParser) -> None:
 def run_play(args: argparse.Namespace) -> int:
     """Run `muzero play`: games against the checkpoint in the terminal, seats swapped each game."""
     from muzero.evaluation.agent import load_agent
-    from muzero.evaluation.play import play_session
+    from muzero.evaluation.play import play_game
     from muzero.runtime import configure_torch
 
     configure_torch()
     agent = load_agent(args.checkpoint, seed=args.seed)
     seat = 1 if args.second else 0
     while True:
-        outcome = play_session(agent, seat, num_simulations=args.num_simulations)
+        outcome = play_game(agent, seat, num_simulations=args.num_simulations)
         if outcome is None:
             return 0
         try:

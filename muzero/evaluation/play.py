@@ -53,7 +53,7 @@ def ask_move(
         return move
 
 
-def play_session(
+def play_game(
     agent: Agent,
     human_seat: int,
     input_fn: Callable[[str], str] = input,

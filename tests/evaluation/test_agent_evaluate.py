@@ -20,7 +20,7 @@ from muzero.evaluation.matches import (
     evaluate_seats,
     play_games,
 )
-from muzero.evaluation.play import move_help, play_session
+from muzero.evaluation.play import move_help, play_game
 from muzero.networks import MuZeroNetwork
 
 CONFIG = Path(__file__).parents[2] / "configs" / "tictactoe.toml"
@@ -185,7 +185,7 @@ def test_play_asks_again_on_bad_input_and_finishes_a_game(run_dir):
     out: list[str] = []
     # Garbage, an out-of-range move, then every square in turn: taken ones are refused.
     moves = ["hello", "42", *[str(a) for a in range(9)] * 2]
-    outcome = play_session(agent, 0, scripted(moves), out.append)
+    outcome = play_game(agent, 0, scripted(moves), out.append)
     text = "\n".join(out)
     assert outcome in (1.0, 0.0, -1.0)
     assert "'hello' is not a move number" in text and "42 is not a legal move" in text
@@ -196,7 +196,7 @@ def test_play_asks_again_on_bad_input_and_finishes_a_game(run_dir):
 def test_play_quits_on_end_of_input(run_dir):
     agent = load_agent(run_dir / "checkpoints")
     out: list[str] = []
-    assert play_session(agent, 1, scripted([]), out.append) is None
+    assert play_game(agent, 1, scripted([]), out.append) is None
     assert out[-1] == "quit"
 
 
