@@ -1,6 +1,5 @@
-"""The agent API, matches between players, `muzero evaluate`, `muzero play` and the league."""
+"""The agent API: checkpoints acting on what an environment hands out, and their errors."""
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -11,34 +10,8 @@ from pettingzoo.classic import tictactoe_v3
 import games
 from muzero import load_agent
 from muzero.checkpoint import CheckpointError, save_checkpoint
-from muzero.cli import main
 from muzero.config import ConfigError, load_config
-from muzero.evaluation.league import LeagueSettings, run_league
-from muzero.evaluation.matches import (
-    OpponentPlayer,
-    SearchPlayer,
-    evaluate_seats,
-    play_games,
-)
-from muzero.evaluation.play import move_help, play_game
-from muzero.networks import MuZeroNetwork
-
-CONFIG = Path(__file__).parents[2] / "configs" / "tictactoe.toml"
-TINY = ["network.hidden_size=16", "network.num_layers=1", "search.num_simulations=8"]
-
-
-def write_checkpoint(directory: Path, step: int, seed: int = 0, extra=()) -> Path:
-    config = load_config(CONFIG, [*TINY, *extra])
-    torch.manual_seed(seed)
-    net = MuZeroNetwork((2, 3, 3), 9, config.network)
-    return save_checkpoint(directory, net, None, step, config, (2, 3, 3), 9)
-
-
-@pytest.fixture
-def run_dir(tmp_path) -> Path:
-    for i, step in enumerate((100, 200)):
-        write_checkpoint(tmp_path / "checkpoints", step, seed=i)
-    return tmp_path
+from tests.evaluation.checkpoints import write_checkpoint
 
 
 def test_agent_plays_pettingzoo_observations_and_matches_our_game(run_dir):
@@ -106,138 +79,6 @@ def test_checkpoint_errors_say_what_is_wrong(tmp_path):
     (tmp_path / "bad.pt").write_bytes(b"not a checkpoint at all")
     with pytest.raises(CheckpointError, match="bad.pt: not a readable checkpoint"):
         load_agent(tmp_path / "bad.pt")
-
-
-def test_matches_are_reproducible_and_games_independent():
-    a, b = OpponentPlayer("random", "tictactoe"), OpponentPlayer("random", "tictactoe")
-    ten = play_games("tictactoe", a, b, 10, seed=3)
-    assert np.array_equal(ten, play_games("tictactoe", a, b, 10, seed=3))
-    # Game i depends only on the seed and i: the first four of ten are the four-game match.
-    assert np.array_equal(ten[:4], play_games("tictactoe", a, b, 4, seed=3))
-    assert not np.array_equal(ten, play_games("tictactoe", a, b, 10, seed=4))
-
-
-def test_perfect_never_loses_and_the_table_counts_both_seats(run_dir):
-    agent = load_agent(run_dir / "checkpoints")
-    result = evaluate_seats(
-        OpponentPlayer("perfect", "tictactoe"),
-        OpponentPlayer("random", "tictactoe"),
-        "tictactoe",
-        30,
-        seed=0,
-    )
-    assert result.first.losses == 0 and result.second.losses == 0
-    assert result.first.games == 30 and result.second.games == 30
-    assert result.first.wins > 20
-    me = SearchPlayer(agent.search, agent.name)
-    r = evaluate_seats(me, OpponentPlayer("random", "tictactoe"), "tictactoe", 8, seed=1)
-    table = r.table()
-    assert "first" in table and "second" in table and "Wilson" in table
-    d = r.as_dict()
-    assert d["first_wins"] + d["first_draws"] + d["first_losses"] == 8
-    lo, hi = d["second_wins_ci95"]
-    assert 0 <= lo <= d["second_wins"] / 8 <= hi <= 1
-
-
-def test_sampled_opening_moves_vary_games_between_deterministic_agents(run_dir):
-    agent = load_agent(run_dir / "checkpoints")
-    greedy = SearchPlayer(agent.search, "g")
-    histories = set()
-    board = games.make("tictactoe", 6)
-    for player in (greedy, SearchPlayer(agent.search, "s", sample_moves=2)):
-        player.reset(6, seed=0)
-        actions = player.select(board, np.arange(6))
-        histories.add((player.name, len(set(actions.tolist()))))
-    assert ("g", 1) in histories
-    assert any(name == "s" and n > 1 for name, n in histories)
-
-
-def test_cli_evaluate_json_and_bad_opponent(run_dir, capsys):
-    ckpt = str(run_dir / "checkpoints" / "checkpoint-00000100.pt")
-    assert main(["evaluate", ckpt, "--opponent", "random", "--games", "4", "--json"]) == 0
-    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert out["step"] == 100 and out["first_wins"] + out["first_draws"] + out["first_losses"] == 4
-    other = str(run_dir / "checkpoints" / "checkpoint-00000200.pt")
-    assert main(["evaluate", ckpt, "--opponent", other, "--games", "2"]) == 0
-    assert "checkpoint-00000200.pt" in capsys.readouterr().out
-    assert main(["evaluate", ckpt, "--opponent", "alphabeta:3"]) == 2
-    err = capsys.readouterr().err
-    assert err.startswith("muzero: error: --opponent: unknown opponent 'alphabeta:3' for tictactoe")
-    assert len(err.strip().splitlines()) == 1
-    assert main(["evaluate", str(run_dir / "nothing.pt")]) == 2
-    assert "no such checkpoint" in capsys.readouterr().err
-
-
-def scripted(lines):
-    it = iter(lines)
-
-    def input_fn(prompt):
-        try:
-            return next(it)
-        except StopIteration:
-            raise EOFError from None
-
-    return input_fn
-
-
-def test_play_asks_again_on_bad_input_and_finishes_a_game(run_dir):
-    agent = load_agent(run_dir / "checkpoints")
-    out: list[str] = []
-    # Garbage, an out-of-range move, then every square in turn: taken ones are refused.
-    moves = ["hello", "42", *[str(a) for a in range(9)] * 2]
-    outcome = play_game(agent, 0, scripted(moves), out.append)
-    text = "\n".join(out)
-    assert outcome in (1.0, 0.0, -1.0)
-    assert "'hello' is not a move number" in text and "42 is not a legal move" in text
-    assert "agent plays" in text and "top moves" in text
-    assert any(s in text for s in ("you win", "draw", "the agent wins"))
-
-
-def test_play_quits_on_end_of_input(run_dir):
-    agent = load_agent(run_dir / "checkpoints")
-    out: list[str] = []
-    assert play_game(agent, 1, scripted([]), out.append) is None
-    assert out[-1] == "quit"
-
-
-def test_move_help_draws_tictactoe_squares_in_place():
-    legal = np.ones(9, bool)
-    legal[4] = False
-    text = move_help("tictactoe", legal)
-    # Action a is display row a % 3, column a // 3.
-    assert text.splitlines()[1:] == ["0 3 6", "1 . 7", "2 5 8"]
-    assert move_help("connect_four", np.ones(7, bool)).endswith("0 1 2 3 4 5 6")
-
-
-def test_league_caches_results_and_plays_only_new_pairs(run_dir):
-    settings = LeagueSettings(games=2, num_simulations=4, sample_moves=1, seed=0)
-    first = run_league(run_dir, ["random", "perfect"], settings)
-    # Players: random, perfect and two checkpoints: 6 pairs, 2 seats, 2 games.
-    assert first.played == 6 * 2 * 2
-    assert set(first.players) == {
-        "random",
-        "perfect",
-        "checkpoint-00000100.pt",
-        "checkpoint-00000200.pt",
-    }
-    assert first.ratings.elo[first.players.index("random")] == 0.0
-    assert first.ratings.elo[first.players.index("perfect")] > 0
-    again = run_league(run_dir, ["random", "perfect"], settings)
-    assert again.played == 0
-    np.testing.assert_allclose(again.ratings.elo, first.ratings.elo)
-    write_checkpoint(run_dir / "checkpoints", 300, seed=5)
-    third = run_league(run_dir, ["random", "perfect"], settings)
-    assert third.played == 4 * 2 * 2  # only the new checkpoint's pairs
-    assert "checkpoint-00000300.pt" in third.table()
-
-
-def test_cli_league_writes_a_plot(run_dir, capsys):
-    assert main(["league", str(run_dir), "--games", "2", "--anchors", "random", "--json"]) == 0
-    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert Path(out["plot"]).stat().st_size > 1000
-    assert {p["name"] for p in out["players"]} >= {"random", "checkpoint-00000200.pt"}
-    assert main(["league", str(run_dir / "missing")]) == 2
-    assert "no checkpoints/ folder" in capsys.readouterr().err
 
 
 CONFIGS = Path(__file__).parents[2] / "configs"
