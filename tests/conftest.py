@@ -3,6 +3,8 @@
 import pytest
 import torch
 
+from games import registry
+
 # One intra-op thread per test process, as every training process uses (muzero.runtime): with
 # torch's default of one thread per core, two xdist workers on a 2-core machine oversubscribe it,
 # and a small network's LayerNorm took 11 ms a call instead of microseconds.
@@ -19,3 +21,12 @@ def _keep_denormals():
     """
     yield
     torch.set_flush_denormal(False)
+
+
+@pytest.fixture
+def restored_registry():
+    """Whatever a test registers is gone after it."""
+    before = dict(registry._BOARD_GAMES)
+    yield
+    registry._BOARD_GAMES.clear()
+    registry._BOARD_GAMES.update(before)

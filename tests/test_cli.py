@@ -2,24 +2,14 @@
 
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 from muzero.checkpoint import latest_checkpoint, load_checkpoint
 from muzero.cli import main
 from muzero.config import load_config
-
-CONFIG = Path(__file__).parents[1] / "configs" / "tictactoe.toml"
-TINY = [
-    "search.num_simulations=4",
-    "selfplay.games_per_actor=16",
-    "training.batch_size=32",
-    "training.min_replay_positions=50",
-    "training.checkpoint_interval=20",
-    "training.log_interval_seconds=0",
-    "training.train_ratio=0.2",
-]
+from tests.training.test_run import CONFIG
+from tests.training.test_run import SMALL as TINY
 
 
 def one_line_error(capsys: pytest.CaptureFixture[str]) -> str:

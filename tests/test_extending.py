@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 import games
-from games import registry
 from games.base import BoardVectorGame, VectorGame
 from muzero.checkpoint import latest_checkpoint, load_checkpoint
 from muzero.cli import main
@@ -31,15 +30,6 @@ def example_blocks(markdown: str, language: str) -> list[str]:
         for lang, body in _FENCE.findall(markdown)
         if lang == language and body.splitlines()[:1] == [MARK]
     ]
-
-
-@pytest.fixture
-def restored_registry():
-    """Whatever a test registers is gone after it."""
-    before = dict(registry._BOARD_GAMES)
-    yield
-    registry._BOARD_GAMES.clear()
-    registry._BOARD_GAMES.update(before)
 
 
 @pytest.fixture

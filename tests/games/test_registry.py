@@ -14,16 +14,6 @@ from games.opponents import AlphaBetaConnectFour, MCTSBot, PerfectTicTacToe, Ran
 from games.registry import GYMNASIUM, GameSpec
 from games.tictactoe import TicTacToe
 
-
-@pytest.fixture
-def restored_registry():
-    """Whatever a test registers is gone after it."""
-    before = dict(registry._BOARD_GAMES)
-    yield
-    registry._BOARD_GAMES.clear()
-    registry._BOARD_GAMES.update(before)
-
-
 # name: (backends, kernel class, player marks, replays moves, move help, opponents)
 BUILT_IN = {
     "tictactoe": (
