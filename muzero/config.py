@@ -173,8 +173,12 @@ class SelfPlayConfig:
 class ReplayConfig:
     """Replay buffer: capacity, sampling and value targets."""
 
-    # Frames held, one per stored step (a position): the oldest records are evicted past it.
+    # How much is held before the oldest records are evicted, counted in `capacity_unit`:
+    # "frames", one per stored step (context and lookahead steps of a sequence count too);
+    # "records", whole records (a game, or a sequence cut from an episode), the paper's unit
+    # (FIDELITY 4.12: the most recent 1M games, or 125k sequences).
     capacity: int = field(default=100_000, metadata=_range(1))
+    capacity_unit: Literal["frames", "records"] = "frames"
     td_steps: int = field(default=0, metadata=_range(0))  # 0: Monte Carlo (to the game's end)
     prioritized: bool = False
     priority_alpha: float = field(default=1.0, metadata=_range(0.0))
@@ -184,6 +188,16 @@ class ReplayConfig:
     # 0: beta stays at priority_beta, as the MuZero paper's alpha = beta = 1 (FIDELITY 4.13).
     priority_beta_anneal_steps: int = field(default=0, metadata=_range(0))
     priority_beta_final: float = field(default=1.0, metadata=_range(0.0))
+    # What a position's priority is (FIDELITY 4.13, 9.7). Both start at |nu - z| when a record
+    # is added, nu the stored search value. "search" keeps it (the paper's p_i: nu and z are
+    # both stored, so it never changes); "learner" replaces it after every training step on
+    # the sampled positions with |v0 - z|, the network's own error (muzero-general, EZ).
+    priority_source: Literal["search", "learner"] = "learner"
+    # Uniform replay: "position" draws stored positions uniformly; "game" draws a record
+    # uniformly, then a position in it (the pseudocode's sample_game, sample_position), so
+    # a short game's positions are drawn as often in total as a long game's. Prioritized replay
+    # draws positions by priority and needs "position".
+    sampling: Literal["position", "game"] = "position"
     # What an n-step value target bootstraps from at t + n: "search", the stored search value
     # at the root (the MuZero pseudocode), or "network", f's value there before the search, from
     # the network that played the move (Gumbel MuZero bootstraps from a value network: FIDELITY
@@ -225,8 +239,12 @@ class TrainingConfig:
     value_loss_weight: float = field(default=1.0, metadata=_range(0.0))
     reward_loss_weight: float = field(default=1.0, metadata=_range(0.0))
     policy_loss_weight: float = field(default=1.0, metadata=_range(0.0))
-    # s_k, the weight of each recurrent step's losses (k = 1..K); 0 is the paper's 1/K (pc1).
+    # s_k, the weight of each recurrent step's losses (k = 1..K); 0: 1 / recurrent_loss_divisor.
     recurrent_loss_scale: float = field(default=0.0, metadata=_range(0.0))
+    # What s_k divides by (FIDELITY 4.6): "unroll_steps", K (the paper's text); "actions", the
+    # recorded actions in the sample's window, min(K, T - t) (pc1's 1/len(actions)), fewer
+    # than K within K steps of a game's end, so that the steps trained there weigh 1 in total.
+    recurrent_loss_divisor: Literal["unroll_steps", "actions"] = "unroll_steps"
     # The termination head's binary cross-entropy (network.termination_head): its weight, and
     # the weight of a step that ended the episode against one that did not. A death is one step
     # in a hundred; a pos_weight w trains the logit as if deaths were w times as common, and the
@@ -407,21 +425,27 @@ def _merge(base: dict, path: list[str], value: Any) -> None:
     node[path[-1]] = value
 
 
-def _check_across_sections(config: RunConfig, source: str) -> None:
-    """Checks that tie keys of different sections together."""
+def _check_combinations(config: RunConfig, source: str) -> None:
+    """Checks that tie keys together, within a section or across sections."""
     if config.training.consistency_loss_weight > 0 and config.network.projection_size == 0:
         raise ConfigError(
             f"{source}: 'training.consistency_loss_weight' > 0 needs a projector: set "
             "'network.projection_size' (EfficientZero: 1024)"
         )
+    if config.replay.prioritized and config.replay.sampling != "position":
+        raise ConfigError(
+            f"{source}: 'replay.sampling' = {config.replay.sampling!r} is uniform replay's "
+            "choice; prioritized replay draws positions by priority: set "
+            "'replay.sampling' = \"position\" or 'replay.prioritized' = false"
+        )
 
 
 def from_dict(data: typing.Mapping, source: str = "<dict>", complete: bool = True) -> RunConfig:
     """Build and validate a RunConfig from nested dictionaries (as TOML gives them); `complete`
-    False skips the checks across sections (overrides still to come may settle them)."""
+    False skips the checks that tie keys together (overrides still to come may settle them)."""
     config = _build(RunConfig, data, "", source)
     if complete:
-        _check_across_sections(config, source)
+        _check_combinations(config, source)
     return config
 
 

@@ -1,7 +1,10 @@
 """In-memory replay buffer: whole games as flat numpy arrays, K-step windows, priorities.
 
-Positions of all games live in one set of flat arrays (position i belongs to game `game_of[i]`
-at step `step_of[i]`). The oldest games are evicted once more than `capacity` positions are held.
+Positions of all records (games, or sequences cut from episodes) live in one set of flat arrays,
+and each record's place in them in a few per-record arrays. The oldest records are evicted once
+more than `capacity` frames, or `capacity` records (`replay.capacity_unit`), are held. Sampling
+draws positions uniformly, by priority, or a record and then a position in it
+(`replay.sampling`), all as array operations over the whole batch.
 Value targets are computed once when a game is added (they only depend on the stored rewards and
 values), so sampling is pure gathering; with `replay.value_bootstrap = "target"` the buffer also
 hands out each window's reward sum and bootstrap observation, and the learner closes the window
@@ -125,7 +128,8 @@ class _Growable:
 
 
 class ReplayBuffer:
-    """Holds the most recent games up to `capacity` positions and samples K-step windows."""
+    """Holds the most recent records up to `capacity` (frames or records) and samples K-step
+    windows."""
 
     def __init__(
         self,
@@ -148,8 +152,11 @@ class ReplayBuffer:
         self.num_actions = num_actions
         self.discount = ply_discount(discount, two_player)
         # Frames dominate memory: cap their array at capacity plus a quarter (and one long
-        # sequence), so in-place compaction runs about every capacity/4 frames added.
-        limit = config.capacity + config.capacity // 4 + 1024
+        # sequence), so in-place compaction runs about every capacity/4 frames added. Counted
+        # in records the frames held vary with the records' lengths, so the array grows freely.
+        limit = 0
+        if config.capacity_unit == "frames":
+            limit = config.capacity + config.capacity // 4 + 1024
         self._obs = _Growable(tuple(observation_shape), np.dtype(observation_dtype), limit)
         self._action = _Growable((), np.int64)
         self._reward = _Growable((), np.float32)
@@ -164,7 +171,13 @@ class ReplayBuffer:
         self._terminated = _Growable((), np.bool_)
         self._offset = _Growable((), np.int64)  # t: the step within its record
         self._sampleable = _Growable((), np.bool_)  # False on context and lookahead steps
-        self._game_lengths: list[int] = []
+        # Per record, in arrival order: its frames, and the flat index (counted from the first
+        # position ever added) and number of its sampleable positions.
+        self._record_length = _Growable((), np.int64)
+        self._record_first = _Growable((), np.int64)
+        self._record_sampleable = _Growable((), np.int64)
+        self._evicted = 0  # positions evicted so far: flat index = counted index - evicted
+        self._num_sampleable = 0
         self.games_added = 0
         self.positions_added = 0
 
@@ -173,11 +186,17 @@ class ReplayBuffer:
 
     @property
     def num_games(self) -> int:
-        """Games currently held."""
-        return len(self._game_lengths)
+        """Records (games, or sequences cut from episodes) currently held."""
+        return self._record_length.size
+
+    @property
+    def sampleable_positions(self) -> int:
+        """Positions held that can be sampled: all but the records' context and lookahead."""
+        return self._num_sampleable
 
     def add(self, game: GameRecord) -> None:
-        """Append one finished game and evict the oldest games beyond capacity."""
+        """Append one record (a finished game, or a sequence cut from an episode) and evict the
+        oldest records beyond capacity."""
         length = len(game.actions)
         if length == 0:
             return
@@ -212,16 +231,36 @@ class ReplayBuffer:
         self._terminated.extend(np.full(length, bool(game.terminated)))
         self._offset.extend(np.arange(length))
         self._sampleable.extend(sampleable)
-        self._game_lengths.append(length)
+        count = length - game.context - game.lookahead
+        self._record_length.extend(np.array([length]))
+        self._record_first.extend(np.array([self.positions_added + game.context]))
+        self._record_sampleable.extend(np.array([count]))
+        self._num_sampleable += count
         self.games_added += 1
         self.positions_added += length
         self._evict()
 
     def _evict(self) -> None:
-        drop = 0
-        while len(self._game_lengths) > 1 and len(self) - drop > self.config.capacity:
-            drop += self._game_lengths.pop(0)
-        if drop:
+        lengths = self._record_length.view
+        capacity = self.config.capacity
+        if self.config.capacity_unit == "records":
+            records = max(len(lengths) - capacity, 0)
+        else:
+            # The fewest oldest records whose removal brings the frames within capacity; the
+            # newest record always stays. Every record has a frame, so at most `excess` go.
+            excess = len(self) - capacity
+            records = 0
+            if excess > 0:
+                head = np.cumsum(lengths[: min(excess, len(lengths) - 1)])
+                records = min(int(np.searchsorted(head, excess)) + 1, len(head))
+        if records:
+            drop = int(lengths[:records].sum())
+            self._num_sampleable -= int(self._record_sampleable.view[:records].sum())
+            self._evicted += drop
+            for record_array in (
+                self._record_length, self._record_first, self._record_sampleable,
+            ):  # fmt: skip
+                record_array.drop_front(records)
             for array in (
                 self._obs,
                 self._action,
@@ -243,6 +282,12 @@ class ReplayBuffer:
         self, batch_size: int, rng: np.random.Generator, beta: float
     ) -> tuple[np.ndarray, np.ndarray]:
         n = len(self)
+        if not self.config.prioritized and self.config.sampling == "game":
+            # A record uniformly, then one of its sampleable positions uniformly.
+            record = rng.integers(0, self.num_games, size=batch_size)
+            start = self._record_first.view[record] - self._evicted
+            index = start + rng.integers(0, self._record_sampleable.view[record])
+            return index, np.ones(batch_size, np.float32)
         if not self.config.prioritized:
             # Uniform over sampleable positions: redraw the few that land on context/lookahead.
             index = rng.integers(0, n, size=batch_size)
@@ -256,8 +301,7 @@ class ReplayBuffer:
         p = p / p.sum()
         index = rng.choice(n, size=batch_size, p=p)
         # N counts sampleable positions: P(i) = 0 on the others.
-        count = int(self._sampleable.view.sum())
-        weight = (1.0 / (count * p[index])) ** beta
+        weight = (1.0 / (self._num_sampleable * p[index])) ** beta
         return index, (weight / weight.max()).astype(np.float32)
 
     def _observations(self, pos: np.ndarray) -> np.ndarray:
@@ -373,8 +417,11 @@ class ReplayBuffer:
         return out_obs, (out_next[0] if out_next else None), out_actions, out_policy
 
     def update_priorities(self, index: np.ndarray, priority: np.ndarray) -> None:
-        """Replace the priorities of positions `index` [B] (e.g. with |v_pred - z| after a step)."""
-        self._priority.view[index] = np.abs(priority) + 1e-6
+        """Replace the priorities of positions `index` [B] with `priority` [B] (the learner's
+        |v0 - z| after a step) under `replay.priority_source = "learner"`; under "search" the
+        priorities stay |nu - z| from insertion (FIDELITY 4.13)."""
+        if self.config.priority_source == "learner":
+            self._priority.view[index] = np.abs(priority) + 1e-6
 
     def resident_bytes(self) -> int:
         """Bytes of the arrays behind the buffer (allocated, not only the live part)."""
@@ -382,5 +429,6 @@ class ReplayBuffer:
             self._obs, self._action, self._reward, self._value, self._reward_sum,
             self._bootstrap_offset, self._bootstrap_discount, self._policy, self._priority,
             self._steps_left, self._terminated, self._offset, self._sampleable,
+            self._record_length, self._record_first, self._record_sampleable,
         )  # fmt: skip
         return sum(a.data.nbytes for a in arrays)

@@ -4,9 +4,11 @@ Loss per sample, with k = 0..K over the unroll:
     l = sum_k s_k [l^p(pi_{t+k}, p^k) + l^v(z_{t+k}, v^k)] + sum_{k>=1} s_k l^r(u_{t+k}, r^k)
 (plus, optionally, lambda sum_{k>=1} s_k l^c for EfficientZero's consistency, FIDELITY E1, and
 sum_{k>=1} s_k l^d for a termination head's binary cross-entropy, `termination_loss`)
-where s_0 = 1 and s_k = 1/K for recurrent steps (pc1), the gradient into each hidden state is
-halved at the start of every dynamics step after the first (pc1 `scale_gradient`), and the batch
-is reduced by the mean weighted by importance weights (4.11). With SGD and Adam, weight decay is
+where s_0 = 1 and s_k = 1/K for recurrent steps (the paper's text), or 1/len(actions) per sample
+(pc1: the recorded actions in the window, fewer than K near a game's end; FIDELITY 4.6), or a
+configured constant; the gradient into each hidden state is halved at the start of every
+dynamics step after the first (pc1 `scale_gradient`), and the batch is reduced by the mean
+weighted by importance weights (4.11). With SGD and Adam, weight decay is
 the optimizer's L2 term on all parameters: SGD's weight_decay=c is the gradient of
 c/2 * ||theta||^2, the same as pc1's c * tf.nn.l2_loss (4.5). AdamW decays matrices and kernels
 directly by lr * c per step and leaves biases and norm gains alone.
@@ -135,6 +137,28 @@ def termination_loss(
     return loss * mask
 
 
+def recurrent_step_scale(
+    policy_mask: np.ndarray, num_unroll: int, config: TrainingConfig
+) -> torch.Tensor:
+    """s_k [K + 1, B] (or [K + 1, 1] where it is the same for every sample): 1 at k = 0, then
+    `training.recurrent_loss_scale`, else 1/K, or 1/len(actions) under
+    `recurrent_loss_divisor = "actions"` (FIDELITY 4.6).
+
+    len(actions) is pc1's: the recorded actions a_t..a_{t+K-1} of the window, min(K, T - t).
+    The state at t + k is real exactly where the action taken there is recorded, so it is
+    the sum of `policy_mask` [B, K + 1] over k < K.
+    """
+    if config.recurrent_loss_scale > 0 or config.recurrent_loss_divisor == "unroll_steps":
+        scale = config.recurrent_loss_scale or 1.0 / max(num_unroll, 1)
+        step_scale = torch.full((num_unroll + 1, 1), scale)
+    else:
+        actions = np.asarray(policy_mask, np.float32)[:, :num_unroll].sum(1)
+        per_sample = torch.as_tensor(1.0 / np.maximum(actions, 1.0), dtype=torch.float32)
+        step_scale = per_sample[None, :].repeat(num_unroll + 1, 1)
+    step_scale[0] = 1.0
+    return step_scale
+
+
 def unrolled_loss(
     network: MuZeroNetwork, batch: Batch, config: TrainingConfig, device: torch.device | str = "cpu"
 ) -> LossOutput:
@@ -174,10 +198,7 @@ def unrolled_loss(
         policy_logits = policy_logits.unflatten(0, (num_unroll + 1, -1))  # [K + 1, B, A]
         value_logits = value_logits.unflatten(0, (num_unroll + 1, -1))  # [K + 1, B, V]
 
-    # s_0 = 1 for the initial inference, s_k = 1/K (or the configured s_k) for each recurrent step.
-    recurrent_scale = config.recurrent_loss_scale or 1.0 / max(num_unroll, 1)
-    step_scale = torch.full((num_unroll + 1, 1), recurrent_scale, device=device)
-    step_scale[0] = 1.0
+    step_scale = recurrent_step_scale(batch.policy_mask, num_unroll, config).to(device)
     value_loss = (step_scale * value_mask * network.value_head.loss(value_logits, z)).sum(0)
     policy_loss = (step_scale * policy_mask * policy_cross_entropy(policy_logits, pi)).sum(0)
     if num_unroll > 0:  # no reward loss at k = 0 (FIDELITY 4.3)

@@ -309,3 +309,102 @@ def test_actions_past_the_first_absorbing_state_train_nothing_unless_all(absorbi
         assert after == pytest.approx(before, abs=1e-7)
     else:
         assert abs(after - before) > 1e-6
+
+
+def make_sequence(length: int, context: int, lookahead: int, offset: float = 0.0) -> GameRecord:
+    """A record cut from an unfinished episode, as the actor sends it (FIDELITY 4.12)."""
+    record = make_game(length, offset=offset, terminated=False)
+    record.context, record.lookahead = context, lookahead
+    return record
+
+
+@pytest.mark.parametrize(
+    "unit, capacity, held, frames, sampleable",
+    [
+        # 10 frames each, 5 sampleable: 25 frames hold the newest 2 records, 3 records hold 3.
+        ("frames", 25, 2, 20, 10),
+        ("records", 3, 3, 30, 15),
+    ],
+)
+def test_capacity_counts_frames_or_records(unit, capacity, held, frames, sampleable):
+    buffer = make_buffer(capacity=capacity, capacity_unit=unit)
+    for g in range(5):
+        buffer.add(make_sequence(10, context=2, lookahead=3, offset=100 * g))
+    assert (buffer.num_games, len(buffer), buffer.sampleable_positions) == (
+        held,
+        frames,
+        sampleable,
+    )
+    observed = buffer.sample(500, 0, np.random.default_rng(0)).observation[:, 0]
+    # Only the sampleable steps 2..6 of the newest `held` records are drawn.
+    expected = {100 * g + t for g in range(5 - held, 5) for t in range(2, 7)}
+    assert set(observed.astype(int).tolist()) == expected
+
+
+def test_capacity_in_records_keeps_the_newest_whatever_their_lengths():
+    buffer = make_buffer(capacity=2, capacity_unit="records")
+    for g, length in enumerate([50, 1, 7, 3]):
+        buffer.add(make_game(length, offset=100 * g))
+    assert (buffer.num_games, len(buffer), buffer.sampleable_positions) == (2, 10, 10)
+    assert buffer.games_added == 4 and buffer.positions_added == 61
+
+
+@pytest.mark.parametrize(
+    "sampling, golden",
+    [
+        # Games of 1 and 3 positions: "position" draws each of the 4 positions 1/4 of the time;
+        # "game" draws a game 1/2, then one of its positions.
+        ("position", {0: 1 / 4, 100: 1 / 4, 101: 1 / 4, 102: 1 / 4}),
+        ("game", {0: 1 / 2, 100: 1 / 6, 101: 1 / 6, 102: 1 / 6}),
+    ],
+)
+def test_uniform_sampling_by_position_or_by_game(sampling, golden):
+    buffer = make_buffer(sampling=sampling)
+    buffer.add(make_game(1))
+    buffer.add(make_game(3, offset=100))
+    batch = buffer.sample(60_000, 0, np.random.default_rng(0))
+    observed = batch.observation[:, 0].astype(int)
+    for value, p in golden.items():
+        assert (observed == value).mean() == pytest.approx(p, abs=0.01)
+    assert (batch.weight == 1).all()
+
+
+def test_game_sampling_draws_sampleable_steps_after_eviction():
+    """Records drawn uniformly, then one of their sampleable steps: never context or lookahead,
+    and still the right steps once older records have been evicted."""
+    buffer = make_buffer(capacity=2, capacity_unit="records", sampling="game")
+    for g, (length, context, lookahead) in enumerate([(9, 0, 3), (12, 4, 3), (6, 4, 0)]):
+        buffer.add(make_sequence(length, context, lookahead, offset=100 * g))
+    observed = buffer.sample(4000, 0, np.random.default_rng(1)).observation[:, 0].astype(int)
+    record = observed // 100
+    assert set(observed.tolist()) == {*range(104, 109), 204, 205}
+    assert (record == 1).mean() == pytest.approx(0.5, abs=0.03)
+
+
+def test_game_sampling_needs_uniform_replay():
+    from muzero.config import ConfigError, from_dict
+
+    with pytest.raises(ConfigError, match=r"replay\.sampling.*prioritized"):
+        from_dict({"replay": {"prioritized": True, "sampling": "game"}})
+    assert from_dict({"replay": {"sampling": "game"}}).replay.sampling == "game"
+
+
+@pytest.mark.parametrize("source", ["search", "learner"])
+def test_priority_source_keeps_or_refreshes_the_insertion_priorities(source):
+    # td_steps 1, zero search values: z_t = rewards[t] = t + 1, so the insertion priorities
+    # |nu - z| are 1, 2, 3, 4; P = 0.1..0.4, and w = 1 / (N P) over its maximum (beta 1) is
+    # 1, 1/2, 1/3, 1/4.
+    buffer = make_buffer(prioritized=True, priority_source=source)
+    buffer.add(make_game(4))
+    rng = np.random.default_rng(0)
+
+    def weights() -> np.ndarray:
+        batch = buffer.sample(400, 0, rng)
+        assert set(batch.index.tolist()) == {0, 1, 2, 3}
+        return np.array([batch.weight[batch.index == i][0] for i in range(4)])
+
+    np.testing.assert_allclose(weights(), [1, 1 / 2, 1 / 3, 1 / 4], rtol=1e-5)
+    # The learner's |v0 - z| after a step: equal errors everywhere.
+    buffer.update_priorities(np.arange(4), np.array([2.0, 2.0, 2.0, -2.0]))
+    golden = [1, 1 / 2, 1 / 3, 1 / 4] if source == "search" else [1, 1, 1, 1]
+    np.testing.assert_allclose(weights(), golden, rtol=1e-5)

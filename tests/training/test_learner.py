@@ -16,6 +16,7 @@ from muzero.training.learner import (
     close_value_targets,
     make_optimizer,
     negative_cosine_similarity,
+    recurrent_step_scale,
     scale_gradient,
     termination_loss,
     unrolled_loss,
@@ -92,6 +93,80 @@ def test_gradient_scales(k, recurrent_scale):
     # ...except that the first step's input is not scaled, so step j sees max(k-j, 0) of them.
     expected_b = sum(0.5 ** max(k - j, 0) for j in range(1, k + 1)) / max(k, 1) if k else 0.0
     assert got["b"] == pytest.approx(step * expected_b * plain["b"], rel=1e-5)
+
+
+@pytest.mark.parametrize(
+    "divisor, recurrent_scale, golden",
+    [
+        # Windows with 1, 3 and 5 recorded actions (T - t = 1, 3, 7): pc1's 1/len(actions)...
+        ("actions", 0.0, [[1.0, 1.0, 1.0], [1.0, 1 / 3, 1 / 5]]),
+        # ...the paper text's 1/K for every sample, or a configured constant for every sample.
+        ("unroll_steps", 0.0, [[1.0], [1 / 5]]),
+        ("actions", 0.5, [[1.0], [0.5]]),
+    ],
+)
+def test_recurrent_step_scale_golden(divisor, recurrent_scale, golden):
+    steps_left = np.array([1, 3, 7])
+    policy_mask = (np.arange(K + 1)[None, :] < steps_left[:, None]).astype(np.float32)
+    config = TrainingConfig(
+        num_unroll_steps=K, recurrent_loss_divisor=divisor, recurrent_loss_scale=recurrent_scale
+    )
+    scale = recurrent_step_scale(policy_mask, K, config)
+    first, recurrent = golden
+    expected = np.array([first] + [recurrent] * K, np.float32)
+    np.testing.assert_allclose(scale.numpy(), expected, rtol=1e-6)
+
+
+@pytest.mark.parametrize("divisor", ["unroll_steps", "actions"])
+def test_recurrent_divisor_scales_the_gradient_of_a_short_window(divisor):
+    """A window with two recorded actions (T - t = 2): its value loss at k = 2 weighs 1/2 under
+    "actions" (pc1), 1/K under "unroll_steps"."""
+    batch = one_step_batch(2)
+    batch.policy_mask[0, :2] = 1.0  # states t and t + 1 are real; t + 2 is the absorbing one
+    config = TrainingConfig(
+        num_unroll_steps=K, reward_loss_weight=0.0, recurrent_loss_divisor=divisor
+    )
+    model = LinearModel()
+    got = grads(model, unrolled_loss(model, batch, config).total)
+    ref = LinearModel()
+    plain = grads(ref, (torch.tanh(ref.c * (ref.a + 2 * ref.b)) - 1.0) ** 2)
+    step = 0.5 if divisor == "actions" else 1.0 / K
+    assert got["c"] == pytest.approx(step * plain["c"], rel=1e-5)
+
+
+def test_actions_divisor_with_first_absorbing_targets_weighs_each_sample_one():
+    """pc1's truncated unroll: with `absorbing_targets = "first"` and 1/len(actions), the
+    recurrent value losses of every sample of a terminated game weigh 1 in total."""
+    from muzero.config import ReplayConfig
+    from muzero.replay.buffer import ReplayBuffer
+    from muzero.replay.records import GameRecord
+
+    buffer = ReplayBuffer(
+        ReplayConfig(td_steps=2, absorbing_targets="first"), (1,), np.float32, 3, 1.0, False
+    )
+    length = 7
+    buffer.add(
+        GameRecord(
+            observations=np.arange(length, dtype=np.float32)[:, None],
+            actions=np.zeros(length, np.int64),
+            rewards=np.ones(length, np.float32),
+            to_play=np.zeros(length, np.int8),
+            legal_masks=np.ones((length, 3), bool),
+            root_values=np.zeros(length, np.float32),
+            policy_targets=np.full((length, 3), 1 / 3, np.float32),
+        )
+    )
+    batch = buffer.sample(256, K, np.random.default_rng(0))
+    t = batch.observation[:, 0].astype(int)
+    assert set(t) == set(range(length))  # windows that end 1..7 steps before the game's end
+    # Per t: "unroll_steps" trains min(7 - t, K) recurrent steps (the last one the absorbing
+    # state), each at 1/K.
+    golden = {"actions": [1.0] * 7, "unroll_steps": [1.0, 1.0, 1.0, 0.8, 0.6, 0.4, 0.2]}
+    for divisor, by_t in golden.items():
+        config = TrainingConfig(num_unroll_steps=K, recurrent_loss_divisor=divisor)
+        scale = recurrent_step_scale(batch.policy_mask, K, config).numpy()  # [K + 1, B or 1]
+        weight = (scale[1:] * batch.value_mask.T[1:]).sum(0)  # [B]
+        np.testing.assert_allclose(weight, np.array(by_t)[t], rtol=1e-6)
 
 
 def test_scale_gradient_is_identity_forward():
