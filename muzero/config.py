@@ -142,6 +142,9 @@ class SelfPlayConfig:
 
     num_actors: int = field(default=0, metadata=_range(0))  # 0: sized to the machine
     games_per_actor: int = field(default=64, metadata=_range(1))  # B games in lockstep
+    # Where each actor's network searches: "auto" is "cuda" where the actor sees a GPU (on Ray:
+    # where `ray.selfplay_num_gpus` assigned it one), else "cpu".
+    device: Literal["cpu", "cuda", "auto"] = "cpu"
     # Acting temperature: T=1 for the first `temperature_moves` moves, then greedy (board games).
     temperature_moves: int = field(default=30, metadata=_range(0))
     # Piecewise schedule over training steps for single-agent games: (step, T) pairs.
@@ -270,6 +273,9 @@ class TrainingConfig:
     train_ratio: float = field(default=0.0, metadata=_range(0.0))
     min_replay_positions: int = field(default=1000, metadata=_range(0))
     log_interval_seconds: float = field(default=5.0, metadata=_range(0.0))
+    # Where the learner trains (and evaluates, on the local backend): "auto" is "cuda" where the
+    # learner sees a GPU (on Ray: where `ray.learner_num_gpus` assigned it one), else "cpu".
+    device: Literal["cpu", "cuda", "auto"] = "cpu"
 
 
 @dataclass(frozen=True)
@@ -288,6 +294,28 @@ class EvaluationConfig:
 
 
 @dataclass(frozen=True)
+class RayConfig:
+    """The Ray backend (`muzero train --backend ray`): each role's resources and its faults."""
+
+    # Logical resources Ray reserves for each role; GPUs in fractions below 1 share a GPU
+    # (0.25: four actors on one). A role given GPUs sees only those, which "auto" devices pick.
+    learner_num_cpus: float = field(default=1.0, metadata=_range(0.0))
+    learner_num_gpus: float = field(default=0.0, metadata=_range(0.0))
+    selfplay_num_cpus: float = field(default=1.0, metadata=_range(0.0))
+    selfplay_num_gpus: float = field(default=0.0, metadata=_range(0.0))
+    # The evaluation actor plays every evaluation.interval_steps only: by default it takes no
+    # CPU from the actors' count.
+    evaluation_num_cpus: float = field(default=0.0, metadata=_range(0.0))
+    evaluation_num_gpus: float = field(default=0.0, metadata=_range(0.0))
+    # Restarts Ray grants each self-play actor that dies (a crash, a lost node); -1: no limit.
+    max_restarts: int = field(default=-1, metadata=_range(-1))
+    # Batches of finished records an actor may have sent that the writer has not acknowledged
+    # yet; the writer holds its acknowledgements while the learner lags the training ratio, so
+    # this bounds the records in flight (docs/distributed.md).
+    calls_in_flight: int = field(default=2, metadata=_range(1))
+
+
+@dataclass(frozen=True)
 class RunConfig:
     """A whole run: one section per stage of the pipeline."""
 
@@ -301,6 +329,7 @@ class RunConfig:
     replay: ReplayConfig = ReplayConfig()
     training: TrainingConfig = TrainingConfig()
     evaluation: EvaluationConfig = EvaluationConfig()
+    ray: RayConfig = RayConfig()
 
 
 # --------------------------------------------------------------------------------------------------

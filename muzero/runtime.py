@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import torch
 
+from muzero.config import ConfigError
+
 
 def configure_torch(num_threads: int = 1) -> None:
     """One intra-op thread per process (actors and learner share the cores) and denormals flushed.
@@ -14,3 +16,16 @@ def configure_torch(num_threads: int = 1) -> None:
     """
     torch.set_num_threads(num_threads)
     torch.set_flush_denormal(True)
+
+
+def resolve_device(device: str) -> str:
+    """The torch device for a `training.device` or `selfplay.device` setting.
+
+    "auto" is "cuda" where this process sees a GPU (on Ray: where the role was assigned one, as
+    Ray hides the others) and "cpu" elsewhere; "cuda" without a visible GPU is an error.
+    """
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("device = 'cuda', but this process sees no GPU; use 'auto' or 'cpu'")
+    return device

@@ -119,6 +119,9 @@ DEVIATIONS = [
 # Where the run's processes go: the paper's TPUs, here the machine's.
 MACHINE = {
     "device": "the machine's (--set device=cuda)",
+    "selfplay.device": "the machine's",
+    "training.device": "the machine's",
+    "ray.*": "the Ray backend's resources (muzero train --backend ray)",
 }
 
 GUMBEL_KEYS = (

@@ -23,31 +23,38 @@ from muzero.environment import build_network, make_game
 from muzero.networks import MuZeroNetwork
 from muzero.networks.inference import NetworkSearch
 from muzero.replay.store import GameWriter
-from muzero.runtime import configure_torch
-from muzero.training.rundir import RunPaths, read_learner_status, store_metadata
+from muzero.runtime import configure_torch, resolve_device
+from muzero.training.rundir import (
+    RunPaths,
+    make_game_writer,
+    read_learner_status,
+    selfplay_should_wait,
+)
 from muzero.training.selfplay import SelfPlayActor
+
+
+def make_selfplay_actor(
+    config: RunConfig, network: MuZeroNetwork, seed: int, name: str
+) -> SelfPlayActor:
+    """A self-play actor over `network`, searching on the device the network's weights are on."""
+    game = make_game(config, config.selfplay.games_per_actor, seed=seed)
+    two_player = game.num_players == 2
+    device = str(next(network.parameters()).device)
+    search = NetworkSearch(network, config.search, config.game.discount, two_player, device)
+    return SelfPlayActor(game, search, config, np.random.default_rng(seed), name=name)
 
 
 def start_actor(
     config: RunConfig, network: MuZeroNetwork, paths: RunPaths, seed: int, name: str
 ) -> tuple[SelfPlayActor, GameWriter]:
     """A self-play actor over `network` and the segment writer it sends its games to."""
-    game = make_game(config, config.selfplay.games_per_actor, seed=seed)
-    two_player = game.num_players == 2
-    search = NetworkSearch(network, config.search, config.game.discount, two_player, config.device)
-    actor = SelfPlayActor(game, search, config, np.random.default_rng(seed), name=name)
-    writer = GameWriter(
-        paths.replay,
-        actor.name,
-        store_metadata(config),
-        games_per_segment=config.selfplay.games_per_segment,
-        step_records=config.selfplay.step_records,
-        images={"auto": None, "on": True, "off": False}[config.selfplay.images],
-    )
-    return actor, writer
+    actor = make_selfplay_actor(config, network, seed, name)
+    return actor, make_game_writer(config, paths, actor.name)
 
 
-_RATIO_SLACK_STEPS = 100
+def actor_seed(config: RunConfig, index: int) -> int:
+    """A seed for actor `index` that differs between actors and between restarts of one."""
+    return config.seed + 1000 * (index + 1) + int(time.time()) % 1000
 
 
 def actor_main(run_dir: str, index: int, stop: Event) -> None:
@@ -57,7 +64,8 @@ def actor_main(run_dir: str, index: int, stop: Event) -> None:
     paths = RunPaths(Path(run_dir))
     config = load_config(paths.config)
     network, _ = build_network(config)
-    seed = config.seed + 1000 * (index + 1) + int(time.time()) % 1000
+    network.to(resolve_device(config.selfplay.device))
+    seed = actor_seed(config, index)
     actor, writer = start_actor(config, network, paths, seed, name=f"actor{index}-{os.getpid()}")
     loaded: Path | None = None
     last_poll = last_status = 0.0
@@ -78,14 +86,11 @@ def actor_main(run_dir: str, index: int, stop: Event) -> None:
                         loaded = path
                     except Exception as e:  # a checkpoint replaced under us: try again later
                         print(f"actor {index}: could not load {path}: {e}", file=sys.stderr)
-            # Keep training steps per new position near the ratio: pause while the learner
-            # already holds data for `_RATIO_SLACK_STEPS` steps more than it has taken.
             if t.train_ratio > 0 and time.time() - last_status >= 0.1:
                 last_status = time.time()
                 status = read_learner_status(paths)
-                waiting = status is not None and (
-                    (status["positions"] - t.min_replay_positions) * t.train_ratio
-                    > status["step"] + _RATIO_SLACK_STEPS
+                waiting = status is not None and selfplay_should_wait(
+                    status["step"], status["positions"], t
                 )
             if waiting:
                 time.sleep(0.02)

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
+from typing import Any
 
-from muzero.config import ConfigError, load_config
+from muzero.config import ConfigError, RunConfig, load_config
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,6 +27,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--resume", metavar="RUN_DIR", default=None, help="continue a stopped or killed run"
     )
+    parser.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local: actor processes on this machine (default); ray: Ray actors on a cluster "
+        "(pip install -e '.[ray]'; docs/distributed.md)",
+    )
+    parser.add_argument(
+        "--address",
+        default=None,
+        help="with --backend ray: the cluster to join, e.g. auto or HOST:6379 (default: start "
+        "one on this machine)",
+    )
     parser.add_argument("--seed", type=int, default=None, help="override the config's seed")
     parser.add_argument(
         "--set",
@@ -36,19 +51,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run `muzero train`: a new run from CONFIG, or the run in --resume, until its last step."""
-    # Torch and the games load here, not at import, so that `muzero --help` starts fast.
-    from muzero.training.run import run_training
-
+    where = {"backend": args.backend, "address": args.address}
     overrides = list(args.set or [])
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
     if args.resume is not None:
         if args.config is not None:
             raise ConfigError("give either CONFIG or --resume RUN_DIR, not both")
-        run_training(None, sync=args.sync, resume=Path(args.resume), overrides=overrides)
-        return 0
+        return _train(None, sync=args.sync, resume=Path(args.resume), overrides=overrides, **where)
     if args.config is None:
         raise ConfigError("missing CONFIG: e.g. `muzero train configs/tictactoe.toml`")
     config = load_config(args.config, overrides)
-    run_training(config, run_dir=args.run_dir, sync=args.sync)
+    return _train(config, run_dir=args.run_dir, sync=args.sync, **where)
+
+
+def _train(config: RunConfig | None, **options: Any) -> int:
+    """run_training; a Ray learner that died ends the command with its message and status 1."""
+    # Torch and the games load here, not at import, so that `muzero --help` starts fast.
+    from muzero.training.run import run_training
+
+    try:
+        run_training(config, **options)
+    except RuntimeError as e:
+        # Looked up, not imported: only a Ray run imports Ray and can raise LearnerDied.
+        ray_backend = sys.modules.get("muzero.distributed.ray_backend")
+        if ray_backend is None or not isinstance(e, ray_backend.LearnerDied):
+            raise
+        print(f"muzero: {e}", file=sys.stderr)
+        return 1
     return 0

@@ -23,7 +23,8 @@ from datetime import datetime
 from pathlib import Path
 
 from muzero import __version__
-from muzero.config import ConfigError, RunConfig, load_config, to_toml
+from muzero.config import ConfigError, RunConfig, TrainingConfig, load_config, to_toml
+from muzero.replay.store import GameWriter
 
 
 @dataclass
@@ -74,6 +75,19 @@ def read_learner_status(paths: RunPaths) -> dict | None:
         return None
 
 
+# Self-play may run ahead of the training ratio by the data for this many learner steps.
+_RATIO_SLACK_STEPS = 100
+
+
+def selfplay_should_wait(step: int, positions: int, training: TrainingConfig) -> bool:
+    """Whether self-play pauses, from the learner's `step` and `positions` (learner.json): while
+    the learner already holds data for `_RATIO_SLACK_STEPS` steps more than it has taken."""
+    t = training
+    return t.train_ratio > 0 and (
+        (positions - t.min_replay_positions) * t.train_ratio > step + _RATIO_SLACK_STEPS
+    )
+
+
 def stop_requested(paths: RunPaths) -> bool:
     """Whether someone asked the run to stop by creating its STOP file."""
     return paths.stop_file.exists()
@@ -97,6 +111,18 @@ def code_version() -> str:
 def store_metadata(config: RunConfig) -> dict[str, str]:
     """The metadata every replay segment of the run carries: config, code version, game."""
     return {"config": to_toml(config), "code_version": code_version(), "game": config.game.name}
+
+
+def make_game_writer(config: RunConfig, paths: RunPaths, actor: str) -> GameWriter:
+    """The segment writer of `actor` in the run's replay store."""
+    return GameWriter(
+        paths.replay,
+        actor,
+        store_metadata(config),
+        games_per_segment=config.selfplay.games_per_segment,
+        step_records=config.selfplay.step_records,
+        images={"auto": None, "on": True, "off": False}[config.selfplay.images],
+    )
 
 
 def default_run_dir(config: RunConfig) -> Path:

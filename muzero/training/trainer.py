@@ -24,6 +24,7 @@ from muzero.networks.inference import NetworkSearch
 from muzero.replay.buffer import ReplayBuffer, effective_sample_fraction
 from muzero.replay.records import GameRecord
 from muzero.replay.store import load_directory
+from muzero.runtime import resolve_device
 from muzero.training.learner import Learner, sample_batch
 from muzero.training.reporting import MetricsLog, Progress
 from muzero.training.rundir import RunPaths
@@ -52,6 +53,55 @@ def evaluation_game_config(config: RunConfig) -> RunConfig:
     return dataclasses.replace(config, game=dataclasses.replace(config.game, max_moves=cap))
 
 
+_EVALUATION_COUNTS = ("eval_opponent_games", "eval_episodes")
+
+
+class Evaluation:
+    """In-training evaluation of one network with greedy search: two-player games against
+    `evaluation.opponent` in both seats, single-agent games by the returns of greedy episodes."""
+
+    def __init__(self, config: RunConfig, network: torch.nn.Module, device: str):
+        """Evaluate `network` (on `device`) with the weights it holds at each `run`."""
+        self.config = config
+        self.single_agent = games.spec(config.game.name).single_agent
+        self.search = NetworkSearch(
+            network, config.search, config.game.discount, not self.single_agent, device
+        )
+        self._game: games.VectorGame | None = None
+
+    def run(self, step: int, rng: np.random.Generator) -> dict[str, float]:
+        """The evaluation metrics of the network's weights at training step `step`."""
+        e = self.config.evaluation
+        if not self.single_agent:
+            result = evaluate_both_seats(
+                self.search,
+                self.config.game.name,
+                e.opponent,
+                e.games,
+                seed=self.config.seed + step,
+                num_simulations=e.num_simulations or None,
+            )
+            return {**{f"eval_{k}": v for k, v in result.items()}, "eval_opponent_games": e.games}
+        if self._game is None:
+            # At most 32 games in lockstep; more episodes run as those finish.
+            self._game = make_game(
+                evaluation_game_config(self.config),
+                min(e.games, 32),
+                seed=self.config.seed + 10_000,
+                evaluation=True,
+            )
+        returns = evaluate_episodes(
+            self.search, self._game, e.games, rng, e.num_simulations or None
+        )
+        return {
+            "eval_mean_return": float(returns.mean()),
+            "eval_std_return": float(returns.std()),
+            "eval_min_return": float(returns.min()),
+            "eval_max_return": float(returns.max()),
+            "eval_episodes": e.games,
+        }
+
+
 class Trainer:
     """The learner side of a run: network, optimizer, buffer, checkpoints, metrics."""
 
@@ -60,7 +110,9 @@ class Trainer:
         self.paths = paths
         torch.manual_seed(config.seed)
         self.network, self.probe = build_network(config)
-        self.learner = Learner(self.network, config.training, config.device)
+        self.device = resolve_device(config.training.device)
+        self.network.to(self.device)
+        self.learner = Learner(self.network, config.training, self.device)
         self.buffer = make_buffer(config, self.probe)
         self.rng = np.random.default_rng(config.seed)
         self.metrics = MetricsLog(paths)
@@ -69,7 +121,7 @@ class Trainer:
         )
         self.losses: dict[str, float] = {}
         self.last_evaluation: dict[str, float] = {}
-        self._evaluation = None
+        self._evaluation: Evaluation | None = None
         self._averaged_network: torch.nn.Module | None = None
         self.games_seen = 0
         self.frames = 0  # emulator frames received: sampleable positions x the game's frame skip
@@ -150,35 +202,24 @@ class Trainer:
             return self.learner.step < max(allowed, 1)
         return True
 
+    def evaluation_due(self) -> bool:
+        """Whether this step evaluates: every `evaluation.interval_steps`, when games are set."""
+        e = self.config.evaluation
+        return e.games > 0 and self.learner.step % e.interval_steps == 0
+
     def maybe_evaluate(self) -> None:
         """Every `evaluation.interval_steps`, play the configured opponent in both seats."""
-        e = self.config.evaluation
-        if e.games <= 0 or self.learner.step % e.interval_steps != 0:
-            return
-        if self.probe.num_players == 1:
-            self._evaluate_episodes()
+        if not self.evaluation_due():
             return
         network = self._evaluation_network()
         if self._evaluation is None:
-            self._evaluation = NetworkSearch(
-                network,
-                self.config.search,
-                self.config.game.discount,
-                two_player=True,
-                device=self.config.device,
-            )
-        result = evaluate_both_seats(
-            self._evaluation,
-            self.config.game.name,
-            e.opponent,
-            e.games,
-            seed=self.config.seed + self.learner.step,
-            num_simulations=e.num_simulations or None,
-        )
-        self.last_evaluation = {f"eval_{k}": v for k, v in result.items()}
-        self.metrics.log(
-            self.learner.step, {**self.last_evaluation, "eval_opponent_games": e.games}
-        )
+            self._evaluation = Evaluation(self.config, network, self.device)
+        self.record_evaluation(self.learner.step, self._evaluation.run(self.learner.step, self.rng))
+
+    def record_evaluation(self, step: int, metrics: dict[str, float]) -> None:
+        """Log what `Evaluation.run` returned for the weights of `step`; show it in progress."""
+        self.last_evaluation = {k: v for k, v in metrics.items() if k not in _EVALUATION_COUNTS}
+        self.metrics.log(step, metrics)
 
     def _evaluation_network(self) -> torch.nn.Module:
         """The network evaluation plays: the live one, or a copy holding the averaged weights."""
@@ -189,33 +230,6 @@ class Trainer:
             self._averaged_network = copy.deepcopy(self.network)
         self._averaged_network.load_state_dict(average.state)
         return self._averaged_network
-
-    def _evaluate_episodes(self) -> None:
-        """Single-agent games: mean return of `evaluation.games` greedy episodes."""
-        e = self.config.evaluation
-        network = self._evaluation_network()
-        if self._evaluation is None:
-            # At most 32 games in lockstep; more episodes run as those finish.
-            game = make_game(
-                evaluation_game_config(self.config),
-                min(e.games, 32),
-                seed=self.config.seed + 10_000,
-                evaluation=True,
-            )
-            search = NetworkSearch(
-                network, self.config.search, self.config.game.discount, two_player=False,
-                device=self.config.device,
-            )  # fmt: skip
-            self._evaluation = (game, None, search)
-        game, _, search = self._evaluation
-        returns = evaluate_episodes(search, game, e.games, self.rng, e.num_simulations or None)
-        self.last_evaluation = {
-            "eval_mean_return": float(returns.mean()),
-            "eval_std_return": float(returns.std()),
-            "eval_min_return": float(returns.min()),
-            "eval_max_return": float(returns.max()),
-        }
-        self.metrics.log(self.learner.step, {**self.last_evaluation, "eval_episodes": e.games})
 
     def train_step(self) -> None:
         """Sample a batch, take one gradient step, checkpoint and log when due."""
