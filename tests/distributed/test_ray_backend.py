@@ -72,14 +72,17 @@ def records_by_actor(run_dir: Path, finished: bool = False) -> dict[str, list[in
 
 
 @contextlib.contextmanager
-def training_in_background(config, run_dir: Path) -> Iterator[dict]:
-    """A Ray run of `config` in a thread for the block; it ends by a STOP file at the latest.
-    The dict yielded gets the run's "result" or "error" once it has ended."""
+def training_in_background(config, run_dir: Path, **resume) -> Iterator[dict]:
+    """A Ray run of `config` (None with `resume=run_dir, overrides=...`: a resumed run) in a
+    thread for the block; it ends by a STOP file at the latest. The dict yielded gets the run's
+    "result" or "error" once it has ended."""
     outcome: dict = {}
 
     def run():
         try:
-            outcome["result"] = run_training(config, run_dir, backend="ray")
+            outcome["result"] = run_training(
+                config, None if resume else run_dir, backend="ray", **resume
+            )
         except Exception as e:  # handed to the test, which asserts on it
             outcome["error"] = e
 
@@ -99,20 +102,28 @@ def test_ray_resumes_a_local_run_with_two_actors_and_evaluation(tmp_path, local_
     run_dir = tmp_path / "run"
     local = run_training(small_config("training.training_steps=20"), run_dir, sync=True)
     overrides = [
-        "training.training_steps=60",
+        "training.training_steps=100000",
         "selfplay.num_actors=2",
         "ray.selfplay_num_cpus=0.5",
         "evaluation.games=2",
         "evaluation.interval_steps=30",
         "evaluation.opponent=random",
     ]
-    result = run_training(None, resume=run_dir, overrides=overrides, backend="ray")
-    assert isinstance(result, RayRun) and result.step == 60
-    assert load_checkpoint(latest_checkpoint(run_dir / "checkpoints"))["step"] == 60
+
+    def ray_actors() -> set[str]:
+        return {a for a in records_by_actor(run_dir) if not a.startswith("sync")}
+
+    # Stopped once both actors have delivered and an evaluation has run: one actor process can
+    # start seconds after the other, and alone feed the learner for a while.
+    with training_in_background(None, run_dir, resume=run_dir, overrides=overrides) as outcome:
+        wait_for(lambda: len(ray_actors()) == 2)  # actor0-<pid>, actor1-<pid>
+        wait_for(lambda: checkpoint_step(run_dir) >= 60)
+    result = outcome["result"]
+    assert isinstance(result, RayRun) and result.step >= 60
+    assert load_checkpoint(latest_checkpoint(run_dir / "checkpoints"))["step"] == result.step
     by_actor = records_by_actor(run_dir, finished=True)
     assert sum(map(len, by_actor.values())) == result.games > local.games_seen
-    ray_actors = {a for a in by_actor if not a.startswith("sync")}
-    assert len(ray_actors) == 2  # actor0-<pid>, actor1-<pid>
+    assert len(ray_actors()) == 2
     for numbers in by_actor.values():  # none lost between the actor and the store
         assert numbers == list(range(1, len(numbers) + 1))
     metrics = (run_dir / "metrics.jsonl").read_text()
