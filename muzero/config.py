@@ -207,7 +207,17 @@ class ReplayConfig:
     # G9). Records without network values (older files) fall back to the search value.
     # "target": the learner's target network theta^- at sample time, as MuZero Reanalyse
     # (FIDELITY 5.2): a fresh value however old the record (training.target_update_interval).
-    value_bootstrap: Literal["search", "network", "target"] = "search"
+    # "reanalyse": as "target", but a sample chosen for reanalyse closes its windows with the
+    # root value of a fresh search at the bootstrap position (needs reanalyse_fraction > 0).
+    value_bootstrap: Literal["search", "network", "target", "reanalyse"] = "search"
+    # MuZero Reanalyse's policy half (FIDELITY 5.1): the share of each batch's samples whose
+    # K + 1 unroll positions the learner searches again, in one batched search with
+    # `reanalyse_network`, their policy targets becoming the fresh search's. 0: off (the paper's
+    # MuZero); the Reanalyse paper: 0.8.
+    reanalyse_fraction: float = field(default=0.0, metadata=_range(0.0, 1.0))
+    # Which network the reanalyse search runs: the learner's target network theta^-
+    # (training.target_update_interval) or its current weights.
+    reanalyse_network: Literal["target", "current"] = "target"
     # Apply a random symmetry of the board (as the game declares them) to each sample: AlphaGo
     # Zero's augmentation, not in the MuZero paper. Games without symmetries ignore it.
     augment_symmetries: bool = False
@@ -264,8 +274,9 @@ class TrainingConfig:
     # self-play keeps the live weights. A decay d averages over about 1 / (1 - d) steps. 0: off.
     ema_decay: float = field(default=0.0, metadata=_range(0.0, 1.0, hi_open=True))
     # Learner steps between copies of the network into the target network theta^- that closes
-    # value targets under replay.value_bootstrap = "target" (EfficientZero: 200; 1: the current
-    # network). Unused otherwise.
+    # value targets under replay.value_bootstrap = "target" or "reanalyse", and that the
+    # reanalyse search runs under replay.reanalyse_network = "target" (EfficientZero: 200; 1: the
+    # current network). Unused otherwise.
     target_update_interval: int = field(default=200, metadata=_range(1))
     checkpoint_interval: int = field(default=100, metadata=_range(1))
     # Training steps per stored position (a sequence's context and lookahead, shared with its
@@ -460,6 +471,12 @@ def _check_combinations(config: RunConfig, source: str) -> None:
         raise ConfigError(
             f"{source}: 'training.consistency_loss_weight' > 0 needs a projector: set "
             "'network.projection_size' (EfficientZero: 1024)"
+        )
+    if config.replay.value_bootstrap == "reanalyse" and config.replay.reanalyse_fraction == 0:
+        raise ConfigError(
+            f"{source}: 'replay.value_bootstrap' = \"reanalyse\" closes value targets with fresh "
+            "searches: set 'replay.reanalyse_fraction' > 0, or 'replay.value_bootstrap' = "
+            '"target"'
         )
     if config.replay.prioritized and config.replay.sampling != "position":
         raise ConfigError(

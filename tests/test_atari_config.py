@@ -141,6 +141,8 @@ LEFT_OUT = {
     "selfplay.temperature_moves": "board games only: a temperature schedule is set",
     "replay.priority_beta_final": "beta is not annealed",
     "replay.augment_symmetries": "Atari declares no symmetries",
+    "replay.reanalyse_fraction": "Reanalyse is off in the paper's MuZero (0)",
+    "replay.reanalyse_network": "Reanalyse is off in the paper's MuZero",
     "training.termination_loss_weight": "no termination head",
     "training.termination_pos_weight": "no termination head",
     "training.target_update_interval": "no target network (replay.value_bootstrap = 'search')",

@@ -127,6 +127,8 @@ LEFT_OUT = {
     "replay.priority_beta_final": _UNIFORM,
     "replay.priority_source": _UNIFORM,
     "replay.augment_symmetries": "the Go adapter declares no symmetries",
+    "replay.reanalyse_fraction": "Reanalyse is off in the paper's MuZero (0)",
+    "replay.reanalyse_network": "Reanalyse is off in the paper's MuZero",
     "training.termination_loss_weight": "no termination head",
     "training.termination_pos_weight": "no termination head",
     "training.target_update_interval": "no target network (replay.value_bootstrap = 'search')",

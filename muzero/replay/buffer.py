@@ -12,6 +12,10 @@ with its target network's value (FIDELITY 5.2). One frame is held per step; with
 `stack_frames` S > 1 the network's input (S frames and S action planes) is assembled at sample
 time by `muzero.networks.stacking`, exactly as the actor assembles it when acting. Records cut from
 unfinished episodes hold context and lookahead steps that are never sampled themselves.
+With `replay.reanalyse_fraction` f > 0 each sample is chosen for reanalyse with probability f, and
+the buffer hands out the observations and legal actions of its K + 1 unroll positions (under
+`value_bootstrap = "reanalyse"` also the legal actions of its bootstrap positions) for the
+learner's fresh search (FIDELITY 5.1).
 """
 
 from __future__ import annotations
@@ -55,6 +59,13 @@ class Batch:
     value_reward_sum: np.ndarray | None = None  # [B, K+1] float32
     bootstrap_discount: np.ndarray | None = None  # [B, K+1] float32
     bootstrap_observation: np.ndarray | None = None  # [B, K+1, *obs_shape]
+    # For reanalyse (else None): the N samples chosen for a fresh search, their observations and
+    # legal actions at t..t+K (real where policy_mask is 1), and under value_bootstrap =
+    # "reanalyse" the legal actions at their bootstrap positions, whose search values close z.
+    reanalyse_index: np.ndarray | None = None  # [N] int64 rows of the batch
+    reanalyse_observation: np.ndarray | None = None  # [N, K+1, *obs_shape]
+    reanalyse_legal: np.ndarray | None = None  # [N, K+1, A] bool
+    reanalyse_bootstrap_legal: np.ndarray | None = None  # [N, K+1, A] bool
 
 
 def priority_beta(step: int, config: ReplayConfig) -> float:
@@ -166,6 +177,7 @@ class ReplayBuffer:
         self._bootstrap_offset = _Growable((), np.int64)  # j - t: where the window closes
         self._bootstrap_discount = _Growable((), np.float32)
         self._policy = _Growable((num_actions,), np.float32)
+        self._legal = _Growable((num_actions,), np.bool_)  # the roots of a reanalyse search
         self._priority = _Growable((), np.float64)
         self._steps_left = _Growable((), np.int64)  # T - t: positions left in the game from here
         self._terminated = _Growable((), np.bool_)
@@ -224,6 +236,7 @@ class ReplayBuffer:
         self._bootstrap_offset.extend(windows.bootstrap_index - np.arange(length))
         self._bootstrap_discount.extend(windows.bootstrap_discount.astype(np.float32))
         self._policy.extend(np.asarray(game.policy_targets, np.float32))
+        self._legal.extend(np.asarray(game.legal_masks, np.bool_))
         # Priority |nu - z| at insertion (App. G); a small floor keeps every position sampleable.
         priority = np.abs(np.asarray(game.root_values, np.float64) - z) + 1e-6
         self._priority.extend(np.where(sampleable, priority, 0.0))
@@ -270,6 +283,7 @@ class ReplayBuffer:
                 self._bootstrap_offset,
                 self._bootstrap_discount,
                 self._policy,
+                self._legal,
                 self._priority,
                 self._steps_left,
                 self._terminated,
@@ -297,7 +311,8 @@ class ReplayBuffer:
                 index[bad] = rng.integers(0, n, size=bad.size)
                 bad = bad[~sampleable[index[bad]]]
             return index, np.ones(batch_size, np.float32)
-        p = self._priority.view**self.config.priority_alpha
+        # Context and lookahead steps hold priority 0, which 0 ** 0 = 1 would make sampleable.
+        p = np.where(self._sampleable.view, self._priority.view**self.config.priority_alpha, 0.0)
         p = p / p.sum()
         index = rng.choice(n, size=batch_size, p=p)
         # N counts sampleable positions: P(i) = 0 on the others.
@@ -320,11 +335,14 @@ class ReplayBuffer:
         next_observations: bool = False,
         bootstrap_observations: bool = False,
         step: int = 0,
+        reanalyse_fraction: float = 0.0,
     ) -> Batch:
         """Sample B positions and gather their K-step windows with absorbing states past the end;
         `next_observations` also gathers the observations at t+1..t+K, `bootstrap_observations`
         the observations that close each value target's window (with their reward sums). `step`
-        (the learner's) sets the importance-sampling exponent when beta is annealed."""
+        (the learner's) sets the importance-sampling exponent when beta is annealed. Each sample
+        is chosen for reanalyse with probability `reanalyse_fraction`; the chosen ones come with
+        the observations and legal actions of their unroll (and bootstrap) positions."""
         if len(self) == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         index, weight = self._sample_indices(batch_size, rng, priority_beta(step, self.config))
@@ -358,6 +376,7 @@ class ReplayBuffer:
             flat = self._observations(pos[:, 1:].reshape(-1))  # past the end: masked by `inside`
             next_observation = flat.reshape(batch_size, num_unroll_steps, *flat.shape[1:])
         bootstrap = {}
+        bootstrap_pos = None
         if bootstrap_observations:
             # No symmetry needed: a value does not depend on the board's orientation.
             bootstrap_pos = np.minimum(pos + self._bootstrap_offset.view[pos], last)
@@ -369,10 +388,36 @@ class ReplayBuffer:
                 "bootstrap_discount": discount.astype(np.float32),
                 "bootstrap_observation": flat.reshape(*pos.shape, *flat.shape[1:]),
             }
+        reanalyse = {}
+        if reanalyse_fraction > 0:  # no draw at 0: the batches stay those of a run without it
+            chosen = np.flatnonzero(rng.random(batch_size) < reanalyse_fraction)
+            flat = self._observations(pos[chosen].reshape(-1))
+            reanalyse = {
+                "reanalyse_index": chosen.astype(np.int64),
+                "reanalyse_observation": flat.reshape(len(chosen), *pos.shape[1:], *flat.shape[1:]),
+                "reanalyse_legal": self._legal.view[pos[chosen]],
+            }
+            if bootstrap_pos is not None and self.config.value_bootstrap == "reanalyse":
+                reanalyse["reanalyse_bootstrap_legal"] = self._legal.view[bootstrap_pos[chosen]]
         if self._symmetries:
-            observation, next_observation, actions, policy = self._augment(
-                observation, next_observation, actions, policy, rng
-            )
+            rows = np.arange(batch_size)
+            chosen = reanalyse.get("reanalyse_index", rows[:0])
+            boards = [(observation, rows)]
+            if next_observation is not None:
+                boards.append((next_observation, rows))
+            policies = [(policy, rows)]
+            if reanalyse:
+                boards.append((reanalyse["reanalyse_observation"], chosen))
+                policies.append((reanalyse["reanalyse_legal"], chosen))
+            boards, actions, policies = self._augment(boards, actions, policies, rng)
+            observation, policy = boards[0], policies[0]
+            if next_observation is not None:
+                next_observation = boards[1]
+            if reanalyse:
+                reanalyse["reanalyse_observation"], reanalyse["reanalyse_legal"] = (
+                    boards[-1],
+                    policies[-1],
+                )
         return Batch(
             observation=observation,
             actions=actions.astype(np.int64),
@@ -387,34 +432,42 @@ class ReplayBuffer:
             terminal=terminal.astype(np.float32),
             next_observation=next_observation,
             **bootstrap,
+            **reanalyse,
         )
 
     def _augment(
         self,
-        observation: np.ndarray,
-        next_observation: np.ndarray | None,
+        boards: list[tuple[np.ndarray, np.ndarray]],
         actions: np.ndarray,
-        policy: np.ndarray,
+        policies: list[tuple[np.ndarray, np.ndarray]],
         rng: np.random.Generator,
-    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
-        """Apply one random symmetry per sample to observations [B, C, H, W], next observations
-        [B, K, C, H, W] (or None), actions [B, K] and policies [B, K+1, A]."""
-        batch = observation.shape[0]
-        # Cells are the last two axes; everything between the batch and the cells (planes, and
-        # the K steps of next observations) moves with them.
-        boards = [observation] if next_observation is None else [observation, next_observation]
-        flats = [b.reshape(batch, -1, b.shape[-2] * b.shape[-1]) for b in boards]
-        out_boards = [f.copy() for f in flats]
-        out_actions, out_policy = actions.copy(), policy.copy()
-        which = rng.integers(len(self._symmetries), size=batch)
-        for g, (cell_source, action_map, action_source) in enumerate(self._symmetries):
-            rows = np.flatnonzero(which == g)
-            for flat, out in zip(flats, out_boards, strict=True):
-                out[rows] = flat[rows][:, :, cell_source]
-            out_actions[rows] = action_map[actions[rows]]
-            out_policy[rows] = policy[rows][:, :, action_source]
-        out_obs, *out_next = (o.reshape(b.shape) for o, b in zip(out_boards, boards, strict=True))
-        return out_obs, (out_next[0] if out_next else None), out_actions, out_policy
+    ) -> tuple[list[np.ndarray], np.ndarray, list[np.ndarray]]:
+        """Apply one random symmetry per sample to `boards` [n, ..., H, W] (observations, next
+        observations), actions [B, K] and `policies` [n, ..., A] (policies, legal actions); each
+        array comes with the batch rows [n] its entries belong to, so that all of a row's arrays
+        move together."""
+        which = rng.integers(len(self._symmetries), size=len(actions))
+        out_boards, out_policies = [], []
+        for board, rows in boards:
+            # Cells are the last two axes; everything between the batch and the cells (planes,
+            # and the K steps of next observations) moves with them.
+            flat = board.reshape(len(board), -1, board.shape[-2] * board.shape[-1])
+            out = flat.copy()
+            for g, (cell_source, _, _) in enumerate(self._symmetries):
+                picked = np.flatnonzero(which[rows] == g)
+                out[picked] = flat[picked][:, :, cell_source]
+            out_boards.append(out.reshape(board.shape))
+        out_actions = actions.copy()
+        for g, (_, action_map, _) in enumerate(self._symmetries):
+            picked = np.flatnonzero(which == g)
+            out_actions[picked] = action_map[actions[picked]]
+        for policy, rows in policies:
+            out = policy.copy()
+            for g, (_, _, action_source) in enumerate(self._symmetries):
+                picked = np.flatnonzero(which[rows] == g)
+                out[picked] = policy[picked][..., action_source]
+            out_policies.append(out)
+        return out_boards, out_actions, out_policies
 
     def update_priorities(self, index: np.ndarray, priority: np.ndarray) -> None:
         """Replace the priorities of positions `index` [B] with `priority` [B] (the learner's
@@ -427,8 +480,8 @@ class ReplayBuffer:
         """Bytes of the arrays behind the buffer (allocated, not only the live part)."""
         arrays = (
             self._obs, self._action, self._reward, self._value, self._reward_sum,
-            self._bootstrap_offset, self._bootstrap_discount, self._policy, self._priority,
-            self._steps_left, self._terminated, self._offset, self._sampleable,
+            self._bootstrap_offset, self._bootstrap_discount, self._policy, self._legal,
+            self._priority, self._steps_left, self._terminated, self._offset, self._sampleable,
             self._record_length, self._record_first, self._record_sampleable,
         )  # fmt: skip
         return sum(a.data.nbytes for a in arrays)

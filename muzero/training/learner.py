@@ -12,6 +12,10 @@ weighted by importance weights (4.11). With SGD and Adam, weight decay is
 the optimizer's L2 term on all parameters: SGD's weight_decay=c is the gradient of
 c/2 * ||theta||^2, the same as pc1's c * tf.nn.l2_loss (4.5). AdamW decays matrices and kernels
 directly by lr * c per step and leaves biases and norm gains alone.
+
+MuZero Reanalyse (FIDELITY 5.1-5.3) runs here too: a batch's value targets can be closed by the
+target network (`close_value_targets`), and a share of its samples searched again in one batched
+search whose visit distributions replace their policy targets (`reanalyse_targets`).
 """
 
 from __future__ import annotations
@@ -19,15 +23,19 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 import torch
 
-from muzero.config import TrainingConfig
+from muzero.config import SearchConfig, TrainingConfig
 from muzero.networks import MuZeroNetwork
+from muzero.networks.inference import NetworkSearch
 from muzero.replay.buffer import Batch, ReplayBuffer
 from muzero.training.averaging import WeightAverage
+from muzero.training.selfplay import smooth_policy_target
 
 
 class NonFiniteLossError(RuntimeError):
@@ -262,8 +270,9 @@ def sample_batch(
         config.num_unroll_steps,
         rng,
         next_observations=config.consistency_loss_weight > 0,
-        bootstrap_observations=buffer.config.value_bootstrap == "target",
+        bootstrap_observations=buffer.config.value_bootstrap in ("target", "reanalyse"),
         step=step,
+        reanalyse_fraction=buffer.config.reanalyse_fraction,
     )
 
 
@@ -280,7 +289,8 @@ def close_value_targets(
             "buffer.sample(..., bootstrap_observations=True)"
         )
     discount = batch.bootstrap_discount  # [B, K+1]
-    need = np.flatnonzero(discount > 0)  # only windows that bootstrap need the network
+    # Only windows that bootstrap need the network; in two-player games (-gamma)^n < 0 for odd n.
+    need = np.flatnonzero(discount != 0)
     values = np.zeros(discount.size, np.float32)
     if need.size:
         observation = batch.bootstrap_observation.reshape(-1, *batch.observation.shape[1:])
@@ -289,6 +299,86 @@ def close_value_targets(
         values[need] = out.value.float().cpu().numpy()
     z = batch.value_reward_sum + discount * values.reshape(discount.shape)
     return dataclasses.replace(batch, target_value=z.astype(np.float32))
+
+
+@torch.no_grad()
+def reanalyse_targets(
+    search: NetworkSearch,
+    batch: Batch,
+    rng: np.random.Generator,
+    add_noise: bool = True,
+    policy_target_smoothing: float = 0.0,
+) -> tuple[Batch, int]:
+    """`batch` with fresh policy targets for its reanalysed samples (FIDELITY 5.1), and the
+    number of positions searched.
+
+    One batched search runs from every real unroll position t+k [N, K+1] of the samples in
+    `batch.reanalyse_index`; its policy targets (smoothed as the actors smooth theirs) replace
+    pi_{t+k} there, and positions past a game's end keep their absorbing targets. Where the batch
+    carries `reanalyse_bootstrap_legal` (`replay.value_bootstrap = "reanalyse"`), the same search
+    also runs from each bootstrap position, and z_{t+k} = reward sum + d^n * its root value.
+    """
+    rows = batch.reanalyse_index
+    if rows is None or rows.size == 0:
+        return batch, 0
+    if batch.reanalyse_observation is None or batch.reanalyse_legal is None:
+        raise ValueError("reanalyse rows need their observations and legal actions")
+    inside = batch.policy_mask[rows] > 0  # [N, K+1]
+    legal = batch.reanalyse_legal[inside]  # [M, A]
+    roots, root_legal = [batch.reanalyse_observation[inside]], [legal]
+    closes = None
+    if batch.reanalyse_bootstrap_legal is not None:
+        assert batch.bootstrap_observation is not None and batch.bootstrap_discount is not None
+        closes = batch.bootstrap_discount[rows] != 0  # [N, K+1]
+        roots.append(batch.bootstrap_observation[rows][closes])
+        root_legal.append(batch.reanalyse_bootstrap_legal[closes])
+    result = search.run(np.concatenate(roots), np.concatenate(root_legal), rng, add_noise=add_noise)
+    num_policy = len(legal)
+    policy = batch.target_policy.copy()
+    rows_policy = policy[rows]
+    rows_policy[inside] = smooth_policy_target(
+        result.policy_target[:num_policy], legal, policy_target_smoothing
+    )
+    policy[rows] = rows_policy
+    value = batch.target_value
+    if closes is not None:
+        assert batch.value_reward_sum is not None and batch.bootstrap_discount is not None
+        value = value.copy()
+        rows_value = value[rows]
+        reward_sum, discount = batch.value_reward_sum[rows], batch.bootstrap_discount[rows]
+        rows_value[closes] = reward_sum[closes] + discount[closes] * result.root_value[num_policy:]
+        value[rows] = rows_value
+    searched = len(result.root_value)
+    return dataclasses.replace(batch, target_policy=policy, target_value=value), searched
+
+
+@dataclass
+class Reanalyse:
+    """How the learner searches its reanalysed samples: the actors' search and settings, with
+    the target network theta^- or the current weights (`replay.reanalyse_network`)."""
+
+    search: SearchConfig
+    discount: float
+    two_player: bool
+    network: Literal["target", "current"] = "target"
+    add_noise: bool = True
+    policy_target_smoothing: float = 0.0
+    seed: int = 0
+    rng: np.random.Generator = field(init=False, repr=False)
+    _searcher: NetworkSearch | None = field(default=None, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        # A stream of its own, apart from the trainer's default_rng(seed) that samples batches.
+        self.rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(1,)))
+
+    def searcher(self, network: MuZeroNetwork, device: torch.device | str) -> NetworkSearch:
+        """The batched search over `network` (its folded copy follows the network's weights)."""
+        if self._searcher is None:
+            self._searcher = NetworkSearch(
+                network, self.search, self.discount, self.two_player, str(device)
+            )
+        self._searcher.network = network
+        return self._searcher
 
 
 def learning_rate(step: int, config: TrainingConfig) -> float:
@@ -340,10 +430,17 @@ def make_optimizer(network: MuZeroNetwork, config: TrainingConfig) -> torch.opti
 class Learner:
     """Owns the network's training state: optimizer, step counter, one `train_step` at a time."""
 
-    def __init__(self, network: MuZeroNetwork, config: TrainingConfig, device: str = "cpu"):
+    def __init__(
+        self,
+        network: MuZeroNetwork,
+        config: TrainingConfig,
+        device: str = "cpu",
+        reanalyse: Reanalyse | None = None,
+    ):
         self.network = network
         self.config = config
         self.device = device
+        self.reanalyse = reanalyse
         self.optimizer = make_optimizer(network, config)
         self.step = 0
         # theta^-, made on the first batch that needs it and refreshed every
@@ -379,9 +476,13 @@ class Learner:
         """One gradient step on `batch`; returns the losses and the learning rate used.
 
         A batch with bootstrap observations gets its value targets closed by the target
-        network first (`replay.value_bootstrap = "target"`)."""
+        network first (`replay.value_bootstrap = "target"`), and one with reanalyse rows their
+        fresh targets from a search (`replay.reanalyse_fraction`)."""
         if batch.bootstrap_observation is not None:
             batch = close_value_targets(self._target(), batch, self.device)
+        reanalysed = {}
+        if batch.reanalyse_index is not None:
+            batch, reanalysed = self._reanalyse(batch)
         self.network.train()
         lr = learning_rate(self.step, self.config)
         for group in self.optimizer.param_groups:
@@ -417,5 +518,25 @@ class Learner:
                 if _has_termination_head(self.network)
                 else {}
             ),
+            **reanalysed,
             "lr": lr,
+        }
+
+    def _reanalyse(self, batch: Batch) -> tuple[Batch, dict[str, float]]:
+        """`batch` with its reanalysed targets, and the search's positions and their rate."""
+        if self.reanalyse is None:
+            raise ValueError(
+                "the batch has samples to reanalyse, but the learner has no search for them: "
+                "make it with Learner(..., reanalyse=Reanalyse(...))"
+            )
+        r = self.reanalyse
+        network = self._target() if r.network == "target" else self.network
+        start = time.perf_counter()
+        batch, positions = reanalyse_targets(
+            r.searcher(network, self.device), batch, r.rng, r.add_noise, r.policy_target_smoothing
+        )
+        seconds = time.perf_counter() - start
+        return batch, {
+            "reanalyse_positions": float(positions),
+            "reanalyse_positions_per_s": positions / seconds if positions else 0.0,
         }

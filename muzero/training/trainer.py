@@ -25,7 +25,7 @@ from muzero.replay.buffer import ReplayBuffer, effective_sample_fraction
 from muzero.replay.records import GameRecord
 from muzero.replay.store import load_directory
 from muzero.runtime import resolve_device
-from muzero.training.learner import Learner, sample_batch
+from muzero.training.learner import Learner, Reanalyse, sample_batch
 from muzero.training.reporting import MetricsLog, Progress
 from muzero.training.rundir import RunPaths
 
@@ -43,6 +43,29 @@ def make_buffer(config: RunConfig, probe: games.VectorGame) -> ReplayBuffer:
         symmetries,
         stack_frames=config.game.stack_frames,
     )
+
+
+def make_reanalyse(config: RunConfig, probe: games.VectorGame) -> Reanalyse | None:
+    """The learner's reanalyse search (the actors' search settings), or None when
+    `replay.reanalyse_fraction` is 0."""
+    if config.replay.reanalyse_fraction == 0:
+        return None
+    return Reanalyse(
+        config.search,
+        config.game.discount,
+        probe.num_players == 2,
+        network=config.replay.reanalyse_network,
+        add_noise=config.selfplay.add_noise,
+        policy_target_smoothing=config.selfplay.policy_target_smoothing,
+        seed=config.seed,
+    )
+
+
+def uses_target_network(config: RunConfig) -> bool:
+    """Whether the learner keeps a target network theta^- (value bootstraps or reanalyse)."""
+    replay = config.replay
+    reanalyse_target = replay.reanalyse_fraction > 0 and replay.reanalyse_network == "target"
+    return replay.value_bootstrap in ("target", "reanalyse") or reanalyse_target
 
 
 def evaluation_game_config(config: RunConfig) -> RunConfig:
@@ -112,7 +135,9 @@ class Trainer:
         self.network, self.probe = build_network(config)
         self.device = resolve_device(config.training.device)
         self.network.to(self.device)
-        self.learner = Learner(self.network, config.training, self.device)
+        self.learner = Learner(
+            self.network, config.training, self.device, make_reanalyse(config, self.probe)
+        )
         self.buffer = make_buffer(config, self.probe)
         self.rng = np.random.default_rng(config.seed)
         self.metrics = MetricsLog(paths)
@@ -147,7 +172,7 @@ class Trainer:
             elif payload.get("optimizer"):
                 self.learner.optimizer.load_state_dict(payload["optimizer"])
             self.learner.step = int(payload["step"])
-            if payload.get("target") and self.config.replay.value_bootstrap == "target":
+            if payload.get("target") and uses_target_network(self.config):
                 self.learner.load_target_state(payload["target"])
             if self.learner.average is not None:
                 if payload.get("average"):

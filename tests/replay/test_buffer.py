@@ -408,3 +408,62 @@ def test_priority_source_keeps_or_refreshes_the_insertion_priorities(source):
     buffer.update_priorities(np.arange(4), np.array([2.0, 2.0, 2.0, -2.0]))
     golden = [1, 1 / 2, 1 / 3, 1 / 4] if source == "search" else [1, 1, 1, 1]
     np.testing.assert_allclose(weights(), golden, rtol=1e-5)
+
+
+@pytest.mark.parametrize("alpha", [0.0, 1.0])
+def test_prioritized_sampling_never_draws_context_or_lookahead(alpha):
+    """Context and lookahead steps hold priority 0, and 0 ** 0 = 1: alpha 0 must not make them
+    sampleable. With alpha 0 the draw is uniform over the sampleable steps, all weights 1."""
+    buffer = make_buffer(prioritized=True, priority_alpha=alpha)
+    for g in range(2):
+        buffer.add(make_sequence(10, context=2, lookahead=3, offset=100 * g))
+    batch = buffer.sample(2000, 0, np.random.default_rng(0))
+    observed = set(batch.observation[:, 0].astype(int).tolist())
+    assert observed == {100 * g + t for g in range(2) for t in range(2, 7)}
+    if alpha == 0:
+        np.testing.assert_array_equal(batch.weight, 1.0)
+
+
+def test_reanalyse_rows_follow_their_samples_through_the_symmetries():
+    """The observations and legal actions handed out for reanalyse are those of the sample's
+    unroll positions, under the same symmetry as the sample's own observation and policy."""
+    import games
+
+    game = games.make("tictactoe", num_envs=1)
+    config = ReplayConfig(td_steps=0, augment_symmetries=True)
+    buffer = ReplayBuffer(config, (2, 3, 3), np.int8, 9, 1.0, True, game.symmetries())
+    moves = [4, 0, 8, 2, 1]
+    observations, legal = [], []
+    for a in moves:
+        observations.append(game.observation()[0])
+        legal.append(game.legal_mask()[0])
+        game.step(np.array([a]))
+    buffer.add(
+        GameRecord(
+            observations=np.array(observations),
+            actions=np.array(moves, np.int64),
+            rewards=np.array([0, 0, 0, 0, 1], np.float32),
+            to_play=np.array([0, 1, 0, 1, 0], np.int8),
+            legal_masks=np.array(legal),
+            root_values=np.zeros(5, np.float32),
+            policy_targets=np.eye(9, dtype=np.float32)[moves],
+        )
+    )
+    batch = buffer.sample(
+        200, 2, np.random.default_rng(0), next_observations=True, reanalyse_fraction=0.5
+    )
+    rows = batch.reanalyse_index
+    assert 0 < len(rows) < 200 and batch.reanalyse_observation.shape == (len(rows), 3, 2, 3, 3)
+    np.testing.assert_array_equal(batch.reanalyse_observation[:, 0], batch.observation[rows])
+    inside = batch.policy_mask[rows] > 0
+    np.testing.assert_array_equal(
+        batch.reanalyse_observation[:, 1:][inside[:, 1:]],
+        batch.next_observation[rows][inside[:, 1:]],
+    )
+    # The legal actions are the empty cells of each transformed board; the move played is one.
+    board = batch.reanalyse_observation[inside]
+    empty = (board[:, 0] + board[:, 1]).reshape(-1, 9) == 0
+    np.testing.assert_array_equal(batch.reanalyse_legal[inside], empty)
+    played = batch.target_policy[rows][inside].argmax(-1)
+    assert batch.reanalyse_legal[inside][np.arange(len(played)), played].all()
+    assert buffer.sample(8, 2, np.random.default_rng(0)).reanalyse_index is None

@@ -1,15 +1,17 @@
 """The unrolled loss: 1/K scaling, halved dynamics gradients, masks (FIDELITY 4.4-4.8, 8.5)."""
 
 import dataclasses
+import types
 
 import numpy as np
 import pytest
 import torch
 from torch import nn
 
-from muzero.config import NetworkConfig, TrainingConfig
+from muzero.config import NetworkConfig, ReplayConfig, TrainingConfig
 from muzero.networks import MuZeroNetwork, ScalarHead
-from muzero.replay.buffer import Batch
+from muzero.replay.buffer import Batch, ReplayBuffer
+from muzero.replay.records import GameRecord
 from muzero.training.learner import (
     Learner,
     NonFiniteLossError,
@@ -356,7 +358,8 @@ def bootstrapping_batch(batch: Batch, seed: int = 1) -> Batch:
     """`batch` with the bootstrap fields a `value_bootstrap = "target"` buffer adds."""
     rng = np.random.default_rng(seed)
     shape = batch.target_value.shape
-    discount = rng.choice([0.0, 0.5, 0.9], shape).astype(np.float32)
+    # Two-player games bootstrap with (-gamma)^n, negative for odd n.
+    discount = rng.choice([0.0, 0.5, 0.9, -0.9], shape).astype(np.float32)
     return dataclasses.replace(
         batch,
         value_reward_sum=rng.normal(size=shape).astype(np.float32),
@@ -382,6 +385,54 @@ def test_close_value_targets_uses_the_network_value_at_the_bootstrap():
     np.testing.assert_array_equal(closed.target_value[none], batch.value_reward_sum[none])
     with pytest.raises(ValueError, match="bootstrap_observations=True"):
         close_value_targets(network, real_batch())
+
+
+class ValueOfStep(nn.Module):
+    """f's value is a tenth of the observation: v(o_j) = j / 10 where o_j = j."""
+
+    def initial_inference(self, observation):
+        return types.SimpleNamespace(value=observation[:, 0] / 10)
+
+
+@pytest.mark.parametrize(
+    "td_steps, golden",
+    [
+        # z_t = r_t - (t + 1) / 10 while t + 1 < 5; the last step ends the game on r_4 = 1.
+        (1, [-0.1, -0.2, -0.3, -0.4, 1.0]),
+        # z_0 = r_0 - r_1 + r_2 - v(o_3), z_1 = -v(o_4); from t = 2 the window reaches the end.
+        (3, [-0.3, -0.4, 1.0, -1.0, 1.0]),
+        (2, [0.2, 0.3, 0.4, -1.0, 1.0]),  # even n: the bootstrap keeps its sign +1
+    ],
+)
+def test_two_player_value_targets_keep_their_bootstrap_with_its_sign(td_steps, golden):
+    """(-gamma)^n is negative for odd n in two-player games; the bootstrap stays, negated."""
+    buffer = ReplayBuffer(
+        ReplayConfig(td_steps=td_steps, value_bootstrap="target"),
+        (1,),
+        np.float32,
+        2,
+        discount=1.0,
+        two_player=True,
+    )
+    rewards = np.array([0, 0, 0, 0, 1], np.float32)  # the last mover wins
+    buffer.add(
+        GameRecord(
+            observations=np.arange(5, dtype=np.float32)[:, None],
+            actions=np.zeros(5, np.int64),
+            rewards=rewards,
+            to_play=(np.arange(5) % 2).astype(np.int8),
+            legal_masks=np.ones((5, 2), bool),
+            root_values=np.zeros(5, np.float32),
+            policy_targets=np.full((5, 2), 0.5, np.float32),
+        )
+    )
+    batch = buffer.sample(64, 2, np.random.default_rng(0), bootstrap_observations=True)
+    closed = close_value_targets(ValueOfStep(), batch)
+    t = batch.observation[:, 0].astype(int)
+    for k in range(3):
+        inside = t + k < 5
+        expected = np.array(golden)[t[inside] + k]
+        np.testing.assert_allclose(closed.target_value[inside, k], expected, atol=1e-6)
 
 
 def test_target_network_refreshes_every_interval():
