@@ -44,6 +44,25 @@ def make_buffer(
     return ReplayBuffer(config, (1,), np.float32, 3, discount=1.0, two_player=two_player)
 
 
+def x_wins_record(game, moves: list[int]) -> GameRecord:
+    """The record of five tic-tac-toe `moves` that x wins, played in `game` (one copy), with
+    the played move as each policy target."""
+    observations, legal = [], []
+    for a in moves:
+        observations.append(game.observation()[0])
+        legal.append(game.legal_mask()[0])
+        game.step(np.array([a]))
+    return GameRecord(
+        observations=np.array(observations),
+        actions=np.array(moves, np.int64),
+        rewards=np.array([0, 0, 0, 0, 1], np.float32),
+        to_play=np.array([0, 1, 0, 1, 0], np.int8),
+        legal_masks=np.array(legal),
+        root_values=np.zeros(5, np.float32),
+        policy_targets=np.eye(9, dtype=np.float32)[moves],
+    )
+
+
 @pytest.mark.parametrize("absorbing_targets", ["first", "all"])
 def test_window_with_absorbing_states(absorbing_targets):
     buffer = make_buffer(td_steps=1, absorbing_targets=absorbing_targets)
@@ -185,23 +204,7 @@ def test_symmetry_augmentation_is_consistent_with_the_rules():
     buffer = ReplayBuffer(config, (2, 3, 3), np.int8, 9, 1.0, True, game.symmetries())
     rng = np.random.default_rng(0)
     moves = [4, 0, 8, 2, 1]
-    observations, legal = [], []
-    for a in moves:
-        observations.append(game.observation()[0])
-        legal.append(game.legal_mask()[0])
-        game.step(np.array([a]))
-    policy = np.eye(9, dtype=np.float32)[moves]
-    buffer.add(
-        GameRecord(
-            observations=np.array(observations),
-            actions=np.array(moves, np.int64),
-            rewards=np.array([0, 0, 0, 0, 1], np.float32),
-            to_play=np.array([0, 1, 0, 1, 0], np.int8),
-            legal_masks=np.array(legal),
-            root_values=np.zeros(5, np.float32),
-            policy_targets=policy,
-        )
-    )
+    buffer.add(x_wins_record(game, moves))
     batch = buffer.sample(200, 1, rng, next_observations=True)
     seen = set()
     for i in range(200):
@@ -433,22 +436,7 @@ def test_reanalyse_rows_follow_their_samples_through_the_symmetries():
     config = ReplayConfig(td_steps=0, augment_symmetries=True)
     buffer = ReplayBuffer(config, (2, 3, 3), np.int8, 9, 1.0, True, game.symmetries())
     moves = [4, 0, 8, 2, 1]
-    observations, legal = [], []
-    for a in moves:
-        observations.append(game.observation()[0])
-        legal.append(game.legal_mask()[0])
-        game.step(np.array([a]))
-    buffer.add(
-        GameRecord(
-            observations=np.array(observations),
-            actions=np.array(moves, np.int64),
-            rewards=np.array([0, 0, 0, 0, 1], np.float32),
-            to_play=np.array([0, 1, 0, 1, 0], np.int8),
-            legal_masks=np.array(legal),
-            root_values=np.zeros(5, np.float32),
-            policy_targets=np.eye(9, dtype=np.float32)[moves],
-        )
-    )
+    buffer.add(x_wins_record(game, moves))
     batch = buffer.sample(
         200, 2, np.random.default_rng(0), next_observations=True, reanalyse_fraction=0.5
     )
