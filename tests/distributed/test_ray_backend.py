@@ -162,6 +162,8 @@ def test_a_dead_learner_ends_the_run_and_a_local_resume_continues_it(tmp_path, l
     config = small_config("training.training_steps=100000", "selfplay.num_actors=1")
     with training_in_background(config, run_dir) as outcome:
         wait_for(lambda: checkpoint_step(run_dir) >= 10)
+        # learner.json is written on its own clock: kill once it has counted games too.
+        wait_for(lambda: (read_learner_status(RunPaths(run_dir)) or {}).get("games", 0) > 0)
         ray.kill(ray.get_actor("learner", namespace=run_namespace(RunPaths(run_dir))))
         wait_for(lambda: bool(outcome))
     error = outcome["error"]
