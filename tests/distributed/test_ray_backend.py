@@ -20,16 +20,14 @@ from muzero.distributed.ray_backend import LearnerDied, RayRun, run_namespace  #
 from muzero.replay.store import load_directory  # noqa: E402
 from muzero.training.run import run_training  # noqa: E402
 from muzero.training.rundir import RunPaths, read_learner_status  # noqa: E402
+from tests.training.test_run import CONFIG  # noqa: E402
+from tests.training.test_run import SMALL as RUN_SMALL  # noqa: E402
 
-CONFIG = Path(__file__).parents[2] / "configs" / "tictactoe.toml"
+# test_run's small run, with weights for the actors every 10 steps and no evaluation.
 SMALL = [
-    "search.num_simulations=4",
-    "selfplay.games_per_actor=16",
-    "training.batch_size=32",
-    "training.min_replay_positions=50",
+    *RUN_SMALL,
     "training.checkpoint_interval=10",
     "training.log_interval_seconds=1",
-    "training.train_ratio=0.2",
     "evaluation.games=0",
 ]
 
