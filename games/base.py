@@ -15,6 +15,10 @@ Conventions that every `VectorGame` follows:
   for a residual dynamics (FIDELITY 1.7), or None: the network then tiles one-hot planes.
 - `frame()` is what the replay store keeps per step: the observation itself, except behind a
   frame stack, where it is the newest frame alone.
+- `get_state()` / `set_state(state)` copy and restore the B games' whole positions as one
+  [B, *state_shape] integer array, and `state_from_observation(observation)` rebuilds positions
+  from observations, so that a search can play moves with the game's own rules (the rules
+  model, `muzero.networks.rules`). Games without that ability raise `NoRulesModel`.
 
 `GameDefaults` gives an adapter the methods it has nothing to add to.
 """
@@ -86,6 +90,30 @@ class VectorGame(Protocol):
         """Return the board symmetries (`games.symmetry.Symmetry`) the rules keep; [] for none."""
         ...
 
+    def get_state(self) -> np.ndarray:
+        """Return [B, *state_shape] integers: a copy of every game's whole position."""
+        ...
+
+    def set_state(self, state: np.ndarray) -> None:
+        """Make the B games the positions `state` [B, *state_shape] that `get_state` gave."""
+        ...
+
+    def state_from_observation(self, observation: np.ndarray) -> np.ndarray:
+        """Return [N, *state_shape]: the positions that the observations [N, *obs_shape] show."""
+        ...
+
+
+class NoRulesModel(NotImplementedError):
+    """The game cannot copy and restore its positions, so no search can play its rules."""
+
+    def __init__(self, game: str) -> None:
+        """Name the game that has no rules model."""
+        super().__init__(
+            f"{game or 'this game'} has no rules model: it cannot copy or restore its positions "
+            "(get_state / set_state), which a search over the true rules needs; the numpy board "
+            "kernels (games.base.ArrayBoardGame) have one"
+        )
+
 
 class GameDefaults:
     """The `VectorGame` members that most adapters share: one frame per step, no time limits
@@ -118,6 +146,18 @@ class GameDefaults:
     def symmetries(self) -> list:
         """[]: no symmetries declared."""
         return []
+
+    def get_state(self) -> np.ndarray:
+        """No rules model: raise `NoRulesModel`."""
+        raise NoRulesModel(getattr(self, "name", ""))
+
+    def set_state(self, state: np.ndarray) -> None:
+        """No rules model: raise `NoRulesModel`."""
+        raise NoRulesModel(getattr(self, "name", ""))
+
+    def state_from_observation(self, observation: np.ndarray) -> np.ndarray:
+        """No rules model: raise `NoRulesModel`."""
+        raise NoRulesModel(getattr(self, "name", ""))
 
 
 @runtime_checkable
@@ -238,6 +278,11 @@ class ArrayBoardGame(GameDefaults):
     to the cell it fills. The board is [B, cells + 1] int8 holding 0 (empty), 1 (first player) or
     2 (second player); the extra last cell stays empty forever, so padded line tables can point
     at it and never match.
+
+    A game's state (`get_state`) is its arrays named in `state_fields` side by side in one int16
+    row: the board, the player to move, whether it is over, the winner, the move count, the
+    history and whatever a subclass adds, so a copy restored with `set_state` plays on exactly
+    as the original would.
     """
 
     name: str = ""
@@ -248,6 +293,8 @@ class ArrayBoardGame(GameDefaults):
     observation_dtype: np.dtype = np.dtype(np.int8)
     # Lines through each cell, [cells, L, K] cell indices, padded with the sentinel cell.
     cell_lines: np.ndarray
+    # The per-game arrays ([B, ...] attributes) that make up a game's state, in state order.
+    state_fields: tuple[str, ...] = ("_board", "_to_play", "_over", "_winner", "_moves", "_history")
 
     def __init__(self, num_envs: int, seed: int = 0) -> None:
         """Create `num_envs` games at the start position; the games are deterministic."""
@@ -348,6 +395,67 @@ class ArrayBoardGame(GameDefaults):
             status = f"{'xo'[int(self._to_play[index])]} to play"
         return "\n".join([*lines, status])
 
+    @property
+    def state_shape(self) -> tuple[int]:
+        """(W,): the int16 numbers of one game's state."""
+        return (sum(int(np.prod(getattr(self, f).shape[1:])) for f in self.state_fields),)
+
+    def get_state(self) -> np.ndarray:
+        """Return [B, W] int16: every game's position, move count and history."""
+        b = self.num_envs
+        return np.concatenate(
+            [getattr(self, f).reshape(b, -1).astype(np.int16) for f in self.state_fields], axis=1
+        )
+
+    def set_state(self, state: np.ndarray) -> None:
+        """Make the B games the positions `state` [B, W] that `get_state` gave."""
+        state = np.asarray(state)
+        if state.shape != (self.num_envs, *self.state_shape):
+            raise ValueError(
+                f"{self.name} state must have shape ({self.num_envs}, {self.state_shape[0]}), "
+                f"got {state.shape}"
+            )
+        start = 0
+        for f in self.state_fields:
+            array = getattr(self, f)
+            width = int(np.prod(array.shape[1:]))
+            array[...] = state[:, start : start + width].reshape(array.shape)
+            start += width
+
+    def state_from_observation(self, observation: np.ndarray) -> np.ndarray:
+        """Return [N, W]: the positions that observations [N, 2, rows, cols] from the side to move
+        show. The first player moves whenever both have as many stones; the move order is
+        unknown, so the history holds -1s (only `history()` reads it)."""
+        obs = np.asarray(observation)
+        n = len(obs)
+        if obs.shape[1:] != self.observation_shape:
+            shape = ", ".join(map(str, self.observation_shape))
+            raise ValueError(
+                f"{self.name} observations must have shape [N, {shape}], got {list(obs.shape)}"
+            )
+        if n == 0:
+            return np.zeros((0, *self.state_shape), np.int16)
+        mine = obs[:, 0].reshape(n, -1) != 0
+        theirs = obs[:, 1].reshape(n, -1) != 0
+        lead = theirs.sum(1) - mine.sum(1)
+        if ((lead != 0) & (lead != 1)).any() or (mine & theirs).any():
+            raise ValueError(f"observations that are no {self.name} position from the side to move")
+        positions = type(self)(n, self.seed)
+        to_play = lead.astype(np.int8)
+        positions._board[:, : self.num_cells] = (
+            mine * (to_play + 1)[:, None] + theirs * (2 - to_play)[:, None]
+        )
+        positions._to_play[:] = to_play
+        positions._moves[:] = (mine | theirs).sum(1)
+        lines = self.cell_lines.reshape(-1, self.cell_lines.shape[-1])
+        stones = positions._board[:, lines]
+        for player in (1, 2):
+            won = (stones == player).all(-1).any(-1)
+            positions._winner[won] = player - 1
+        positions._over[:] = (positions._winner >= 0) | (positions._moves == self.num_cells)
+        positions._derive_extra()
+        return positions.get_state()
+
     # Subclass hooks.
 
     def _legal_all(self) -> np.ndarray:
@@ -363,6 +471,9 @@ class ArrayBoardGame(GameDefaults):
 
     def _reset_extra(self, mask: np.ndarray) -> None:
         """Reset any extra state of the games in `mask`."""
+
+    def _derive_extra(self) -> None:
+        """Recompute any extra state from the boards (positions built from observations)."""
 
     def _render_rows(self, grid: np.ndarray) -> list[str]:
         """Return the text rows of one [rows, cols] board."""

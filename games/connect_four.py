@@ -49,6 +49,7 @@ class ConnectFour(ArrayBoardGame):
     rows = ROWS
     cols = COLS
     cell_lines = line_table(WINDOWS, ROWS * COLS)
+    state_fields = (*ArrayBoardGame.state_fields, "_heights")
 
     def __init__(self, num_envs: int, seed: int = 0) -> None:
         """Create `num_envs` empty boards."""
@@ -57,6 +58,10 @@ class ConnectFour(ArrayBoardGame):
 
     def _reset_extra(self, mask: np.ndarray) -> None:
         self._heights[mask] = 0
+
+    def _derive_extra(self) -> None:
+        board = self._board[:, : ROWS * COLS].reshape(self.num_envs, ROWS, COLS)
+        self._heights[:] = (board != 0).sum(1)
 
     def symmetries(self) -> list[Symmetry]:
         """Identity and the left-right mirror (actions are columns)."""

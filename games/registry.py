@@ -59,6 +59,9 @@ class GameSpec:
     move_help: Callable[[np.ndarray], str] | None = None
     # Opponent name -> factory; "random" is every board game's.
     opponents: Mapping[str, OpponentFactory] = field(default_factory=dict)
+    # Whether the kernel copies and restores positions (VectorGame.get_state / set_state), so
+    # that a search can play the game's true rules (search.model = "rules", AlphaZero).
+    rules_model: bool = False
 
     @property
     def single_agent(self) -> bool:
@@ -163,6 +166,7 @@ _BOARD_GAMES: dict[str, GameSpec] = {
             "perfect": _no_argument(_perfect_tictactoe),
             "mcts": _mcts("tictactoe"),
         },
+        rules_model=True,
     ),
     "connect_four": GameSpec(
         "connect_four",
@@ -174,6 +178,7 @@ _BOARD_GAMES: dict[str, GameSpec] = {
         replays_moves=True,
         move_help=column_move_help,
         opponents={**_RANDOM, "alphabeta": _alphabeta, "mcts": _mcts("connect_four")},
+        rules_model=True,
     ),
     "go": GameSpec(
         "go",

@@ -106,6 +106,10 @@ class SearchConfig:
     """Tree search at every move: PUCT (MuZero) or Gumbel MuZero."""
 
     algorithm: Literal["puct", "gumbel"] = "puct"
+    # What the search steps its nodes with: "learned", MuZero's g; "rules", the game's own rules
+    # with h then f evaluating each real position (AlphaZero; board kernels only, and
+    # training.num_unroll_steps = 0, since no dynamics is trained).
+    model: Literal["learned", "rules"] = "learned"
     num_simulations: int = field(default=25, metadata=_range(1))
     pb_c_init: float = field(default=1.25, metadata=_range(0.0))
     pb_c_base: float = field(default=19652.0, metadata=_range(0.0, lo_open=True))
@@ -483,6 +487,38 @@ def _check_combinations(config: RunConfig, source: str) -> None:
             f"{source}: 'replay.sampling' = {config.replay.sampling!r} is uniform replay's "
             "choice; prioritized replay draws positions by priority: set "
             "'replay.sampling' = \"position\" or 'replay.prioritized' = false"
+        )
+    if config.search.model == "rules":
+        _check_rules_model(config, source)
+
+
+def _check_rules_model(config: RunConfig, source: str) -> None:
+    """search.model = "rules": a game with a rules kernel, and nothing that needs the learned g."""
+    from games.registry import BOARD_GAMES, lookup
+
+    game = lookup(config.game.name)
+    if game is not None and not game.rules_model:
+        served = ", ".join(n for n, s in BOARD_GAMES.items() if s.rules_model)
+        raise ConfigError(
+            f"{source}: 'search.model' = \"rules\" plays a game's own rules, and "
+            f"{config.game.name!r} has no rules model (the games with one: {served}); set "
+            "'search.model' = \"learned\""
+        )
+    if config.training.num_unroll_steps != 0:
+        raise ConfigError(
+            f"{source}: 'search.model' = \"rules\" trains no dynamics: set "
+            "'training.num_unroll_steps' = 0 (the learner then trains the value and policy at "
+            "k = 0 only)"
+        )
+    if config.replay.reanalyse_fraction > 0:
+        raise ConfigError(
+            f"{source}: 'replay.reanalyse_fraction' > 0 reanalyses with the learned model: set it "
+            "to 0 under 'search.model' = \"rules\""
+        )
+    if config.game.stack_frames != 1:
+        raise ConfigError(
+            f"{source}: 'search.model' = \"rules\" shows f each position's own observation: set "
+            "'game.stack_frames' = 1"
         )
 
 

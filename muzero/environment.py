@@ -1,11 +1,13 @@
-"""The configured game: gymnasium options from `[game]`, frame stacks, the network's shapes, and
-the encoder from an environment's own observations to network inputs (for the agent API).
+"""The configured game: gymnasium options from `[game]`, frame stacks, the network's shapes, the
+encoder from an environment's own observations to network inputs (for the agent API), and the
+search over the configured model (`search.model`).
 
 Shared by training, evaluation and the agent, so that all three build the game one way.
 """
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -14,6 +16,8 @@ import games
 from games.base import ObservationEncoder
 from muzero.config import RunConfig
 from muzero.networks import MuZeroNetwork
+from muzero.networks.inference import NetworkSearch
+from muzero.networks.rules import RulesSearch
 from muzero.networks.stacking import FrameStack, History, input_scale
 
 
@@ -115,3 +119,19 @@ def observation_encoder(config: RunConfig, probe: Any) -> ObservationEncoder:
     if games.spec(config.game.name).single_agent:
         return HistoryEncoder(probe, config.game.stack_frames, config.game.name)
     return games.observation_encoder(config.game.name, tuple(probe.observation_shape))
+
+
+def make_search(config: RunConfig, network: MuZeroNetwork, device: str = "cpu") -> NetworkSearch:
+    """The search self-play, evaluation and the agent run with `network`: over the learned model
+    g, or with `search.model = "rules"` over the game's own rules (AlphaZero)."""
+    game = games.spec(config.game.name)
+    two_player = game.num_players == 2
+    if config.search.model == "learned":
+        return NetworkSearch(network, config.search, config.game.discount, two_player, device)
+    if not game.rules_model:
+        raise ValueError(
+            f"search.model = 'rules': {config.game.name} has no rules model; the games with one: "
+            + ", ".join(n for n, s in games.BOARD_GAMES.items() if s.rules_model)
+        )
+    rules = partial(make_game, config, seed=config.seed)
+    return RulesSearch(network, config.search, config.game.discount, two_player, rules, device)

@@ -8,9 +8,13 @@ random rollouts, 1000 simulations a move), `--games` games in each seat, greedy 
 training time of the first checkpoint that reached `--target`, or of the last one scored.
 
 `--simulations` sets the agent's search budget when scoring (default: the config's).
+`--alphazero` runs the same benchmark on configs/connect_four_alphazero.toml: the search over the
+true rules instead of the learned model, so the two win rates compare a learned model with the
+real one on equal wall time.
 
 Usage: python scripts/bench_connect_four.py [--minutes 120] [--every 10] [--games 50]
-           [--simulations N] [--config configs/connect_four.toml] [--set KEY=VALUE ...]
+           [--simulations N] [--config configs/connect_four.toml | --alphazero]
+           [--set KEY=VALUE ...]
 The last line of output is one JSON object.
 """
 
@@ -22,6 +26,7 @@ import sys
 from pathlib import Path
 
 from muzero.benchmarking import checkpoints_with_times, print_result, train_for
+from muzero.config import load_config
 from muzero.evaluation.agent import load_agent
 from muzero.evaluation.matches import OpponentPlayer, SearchPlayer, evaluate_seats
 from muzero.runtime import configure_torch
@@ -29,7 +34,10 @@ from muzero.runtime import configure_torch
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--config", default="configs/connect_four.toml")
+    parser.add_argument("--config", default=None, help="default configs/connect_four.toml")
+    parser.add_argument(
+        "--alphazero", action="store_true", help="configs/connect_four_alphazero.toml (true rules)"
+    )
     parser.add_argument("--minutes", type=float, default=120.0)
     parser.add_argument("--every", type=float, default=10.0, help="minutes between scored points")
     parser.add_argument("--games", type=int, default=50, help="games per seat")
@@ -41,9 +49,14 @@ def main() -> None:
     parser.add_argument("--run-dir", type=Path, default=None)
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
+    if args.alphazero and args.config:
+        parser.error("--alphazero picks configs/connect_four_alphazero.toml: give it or --config")
+    config = args.config or (
+        "configs/connect_four_alphazero.toml" if args.alphazero else "configs/connect_four.toml"
+    )
     configure_torch()
     run_dir, start, train_seconds = train_for(
-        args.config, args.minutes * 60, args.run_dir, False, args.set
+        config, args.minutes * 60, args.run_dir, False, args.set
     )
     timed = checkpoints_with_times(run_dir, start)
     # The last checkpoint written by each mark (every `--every` minutes), and the final one.
@@ -81,7 +94,8 @@ def main() -> None:
     best = reached or last or {}
     print_result(
         {
-            "config": args.config,
+            "config": config,
+            "model": load_config(run_dir / "config.toml").search.model,
             "opponent": args.opponent,
             "train_minutes": round(train_seconds / 60, 2),
             "minutes": best.get("minutes"),

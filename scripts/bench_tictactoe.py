@@ -6,10 +6,11 @@ is its file's modification time minus the training start, so evaluation does not
 training. Each checkpoint, acting greedily with its search, plays 100 games as first and 100 as
 second player against the perfect minimax player (uniform among optimal moves); the first one
 with no loss gives `seconds_to_perfect`; the first with no loss and an optimal-move rate of at
-least 0.99 gives `seconds_to_target`.
+least 0.99 gives `seconds_to_target`. `--alphazero` runs the same benchmark on
+configs/tictactoe_alphazero.toml: the search over the true rules instead of the learned model.
 
-Usage: python scripts/bench_tictactoe.py [--config configs/tictactoe.toml] [--max-seconds 300]
-           [--sync] [--set KEY=VALUE ...]
+Usage: python scripts/bench_tictactoe.py [--config configs/tictactoe.toml | --alphazero]
+           [--max-seconds 300] [--sync] [--set KEY=VALUE ...]
 The last line of output is one JSON object.
 """
 
@@ -25,9 +26,8 @@ import numpy as np
 from muzero.benchmarking import checkpoints_with_times, print_result, train_for
 from muzero.checkpoint import evaluation_state, load_checkpoint
 from muzero.config import load_config
-from muzero.environment import build_network
+from muzero.environment import build_network, make_search
 from muzero.evaluation.matches import evaluate_both_seats, tictactoe_optimal_move_rate
-from muzero.networks.inference import NetworkSearch
 from muzero.runtime import configure_torch
 
 # The second target: a perfect checkpoint that also keeps the game-theoretic value in
@@ -40,7 +40,7 @@ def score_checkpoint(path: Path, config, games_per_seat: int, seed: int) -> dict
     payload = load_checkpoint(path)
     network, _ = build_network(config)
     network.load_state_dict(evaluation_state(payload))
-    search = NetworkSearch(network, config.search, config.game.discount, two_player=True)
+    search = make_search(config, network)
     rng = np.random.default_rng(seed)
     out = {"step": int(payload["step"])}
     for name in ("perfect", "random"):
@@ -53,18 +53,26 @@ def score_checkpoint(path: Path, config, games_per_seat: int, seed: int) -> dict
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--config", default="configs/tictactoe.toml")
+    parser.add_argument("--config", default=None, help="default configs/tictactoe.toml")
+    parser.add_argument(
+        "--alphazero", action="store_true", help="configs/tictactoe_alphazero.toml (true rules)"
+    )
     parser.add_argument("--max-seconds", type=float, default=300.0)
     parser.add_argument("--games", type=int, default=100, help="games per seat")
     parser.add_argument("--sync", action="store_true")
     parser.add_argument("--run-dir", type=Path, default=None)
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
+    if args.alphazero and args.config:
+        parser.error("--alphazero picks configs/tictactoe_alphazero.toml: give it or --config")
+    config_path = args.config or (
+        "configs/tictactoe_alphazero.toml" if args.alphazero else "configs/tictactoe.toml"
+    )
     configure_torch()
     # The run's own evaluation is off: this script scores every checkpoint afterwards, and
     # evaluating inside the learner process would take CPU from training.
     run_dir, start, train_seconds = train_for(
-        args.config, args.max_seconds, args.run_dir, args.sync, ["evaluation.games=0", *args.set]
+        config_path, args.max_seconds, args.run_dir, args.sync, ["evaluation.games=0", *args.set]
     )
     config = load_config(run_dir / "config.toml")
     seconds_to_perfect = seconds_to_target = None
@@ -83,6 +91,7 @@ def main() -> None:
     best = perfect_row or final
     result = {
         "config": config.name,
+        "model": config.search.model,
         "mode": "sync" if args.sync else "async",
         "train_seconds": round(train_seconds, 1),
         "seconds_to_perfect": seconds_to_perfect,

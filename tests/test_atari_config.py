@@ -138,6 +138,7 @@ LEFT_OUT = {
     "network.dynamics_output": "MLP backbones only (a residual g takes 'shared')",
     "network.predictor_hidden_size": "the projector's, and there is none",
     **{f"search.{key}": "Gumbel MuZero only" for key in GUMBEL_KEYS},
+    "search.model": "the default, MuZero's learned g; 'rules' is the AlphaZero mode",
     "selfplay.temperature_moves": "board games only: a temperature schedule is set",
     "replay.priority_beta_final": "beta is not annealed",
     "replay.augment_symmetries": "Atari declares no symmetries",

@@ -121,6 +121,7 @@ LEFT_OUT = {
     "network.transform_epsilon": "categorical heads only",
     "network.predictor_hidden_size": "the projector's, and there is none",
     **{f"search.{key}": "Gumbel MuZero only" for key in GUMBEL_KEYS},
+    "search.model": "the default, MuZero's learned g; 'rules' is the AlphaZero mode",
     "replay.priority_alpha": _UNIFORM,
     "replay.priority_beta": _UNIFORM,
     "replay.priority_beta_anneal_steps": _UNIFORM,

@@ -29,9 +29,8 @@ from muzero.checkpoint import (
     load_checkpoint,
 )
 from muzero.config import ConfigError, RunConfig, SearchConfig, from_dict, to_dict
-from muzero.environment import build_network, make_game, observation_encoder
+from muzero.environment import build_network, make_game, make_search, observation_encoder
 from muzero.networks import MuZeroNetwork
-from muzero.networks.inference import NetworkSearch
 
 
 @dataclass
@@ -64,7 +63,8 @@ def _check_overrides(search: SearchConfig, overrides: dict[str, Any]) -> SearchC
             f"unknown search setting(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}"
         )
     merged = {**to_dict(search), **overrides}
-    return from_dict({"search": merged}, "search overrides").search
+    # Only the search section is checked: the defaults of the other sections are not the run's.
+    return from_dict({"search": merged}, "search overrides", complete=False).search
 
 
 class Agent:
@@ -92,9 +92,7 @@ class Agent:
         self.path = path
         self.two_player = probe.num_players == 2
         self.averaged = averaged  # whether the weights are the run's average (training.ema_decay)
-        self.search = NetworkSearch(
-            network, config.search, config.game.discount, self.two_player, config.device
-        )
+        self.search = make_search(config, network, config.device)
         self.encoder = observation_encoder(config, probe)
         self.rng = np.random.default_rng(seed)
 

@@ -19,9 +19,8 @@ import numpy as np
 
 from muzero.checkpoint import latest_checkpoint, load_checkpoint
 from muzero.config import RunConfig, load_config
-from muzero.environment import build_network, make_game
+from muzero.environment import build_network, make_game, make_search
 from muzero.networks import MuZeroNetwork
-from muzero.networks.inference import NetworkSearch
 from muzero.replay.store import GameWriter
 from muzero.runtime import configure_torch, resolve_device
 from muzero.training.rundir import (
@@ -38,9 +37,7 @@ def make_selfplay_actor(
 ) -> SelfPlayActor:
     """A self-play actor over `network`, searching on the device the network's weights are on."""
     game = make_game(config, config.selfplay.games_per_actor, seed=seed)
-    two_player = game.num_players == 2
-    device = str(next(network.parameters()).device)
-    search = NetworkSearch(network, config.search, config.game.discount, two_player, device)
+    search = make_search(config, network, str(next(network.parameters()).device))
     return SelfPlayActor(game, search, config, np.random.default_rng(seed), name=name)
 
 

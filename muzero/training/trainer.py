@@ -18,9 +18,8 @@ import torch
 import games
 from muzero.checkpoint import checkpoint_config, latest_checkpoint, load_checkpoint, save_checkpoint
 from muzero.config import RunConfig
-from muzero.environment import build_network, make_game
+from muzero.environment import build_network, make_game, make_search
 from muzero.evaluation.matches import evaluate_both_seats, evaluate_episodes
-from muzero.networks.inference import NetworkSearch
 from muzero.replay.buffer import ReplayBuffer, effective_sample_fraction
 from muzero.replay.records import GameRecord
 from muzero.replay.store import load_directory
@@ -87,9 +86,7 @@ class Evaluation:
         """Evaluate `network` (on `device`) with the weights it holds at each `run`."""
         self.config = config
         self.single_agent = games.spec(config.game.name).single_agent
-        self.search = NetworkSearch(
-            network, config.search, config.game.discount, not self.single_agent, device
-        )
+        self.search = make_search(config, network, device)
         self._game: games.VectorGame | None = None
 
     def run(self, step: int, rng: np.random.Generator) -> dict[str, float]:
