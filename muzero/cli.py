@@ -1,4 +1,4 @@
-"""The `muzero` command line: train, evaluate, league, play, replay and diagnose.
+"""The `muzero` command line: train, evaluate, league, play, replay, convert and diagnose.
 
 Each command lives in its layer as a pair: a function that adds its arguments to a parser and one
 that runs it. The command modules import torch and the games only inside their run functions, so
@@ -15,6 +15,7 @@ from typing import NamedTuple
 from muzero.config import ConfigError
 from muzero.diagnostics import command as diagnose
 from muzero.evaluation import command as evaluation
+from muzero.replay import command as convert
 from muzero.replay.logs import command as replay
 from muzero.training import command as train
 
@@ -52,6 +53,7 @@ _COMMANDS = (
     _Command(
         "replay", replay.HELP, replay.add_arguments, replay.run, description=replay.DESCRIPTION
     ),
+    _Command("convert", convert.HELP, convert.add_arguments, convert.run),
     _Command(
         "diagnose",
         "model probes over a run: value bias, Q spread, and whether the model sees which moves "

@@ -222,6 +222,10 @@ class ReplayConfig:
     # Which network the reanalyse search runs: the learner's target network theta^-
     # (training.target_update_interval) or its current weights.
     reanalyse_network: Literal["target", "current"] = "target"
+    # With `muzero train --offline STORE`: the share of each batch drawn from that fixed dataset,
+    # the rest from fresh self-play (MuZero Unplugged's one knob from online to offline RL). 1:
+    # offline only, no actor starts; below 1: a mixed run, self-play beside the dataset.
+    offline_fraction: float = field(default=1.0, metadata=_range(0.0, 1.0))
     # Apply a random symmetry of the board (as the game declares them) to each sample: AlphaGo
     # Zero's augmentation, not in the MuZero paper. Games without symmetries ignore it.
     augment_symmetries: bool = False
@@ -249,6 +253,10 @@ class TrainingConfig:
     learning_rate: float = field(default=3e-3, metadata=_range(0.0, lo_open=True))
     lr_decay_rate: float = field(default=1.0, metadata=_range(0.0, 1.0, lo_open=True))
     lr_decay_steps: int = field(default=100_000, metadata=_range(1))
+    # "exponential": learning_rate * lr_decay_rate^(step / lr_decay_steps) (the MuZero
+    # pseudocode); "cosine": learning_rate * (1 + cos(pi * step / training_steps)) / 2, down to 0
+    # at the last step (MuZero Unplugged). Both after the linear warm-up.
+    lr_schedule: Literal["exponential", "cosine"] = "exponential"
     lr_warmup_steps: int = field(default=0, metadata=_range(0))
     momentum: float = field(default=0.9, metadata=_range(0.0, 1.0))
     weight_decay: float = field(default=1e-4, metadata=_range(0.0))

@@ -144,6 +144,8 @@ LEFT_OUT = {
     "replay.augment_symmetries": "Atari declares no symmetries",
     "replay.reanalyse_fraction": "Reanalyse is off in the paper's MuZero (0)",
     "replay.reanalyse_network": "Reanalyse is off in the paper's MuZero",
+    "replay.offline_fraction": "offline training only (muzero train --offline)",
+    "training.lr_schedule": "the default, the pseudocode's exponential decay",
     "training.termination_loss_weight": "no termination head",
     "training.termination_pos_weight": "no termination head",
     "training.target_update_interval": "no target network (replay.value_bootstrap = 'search')",

@@ -1,4 +1,5 @@
-"""`muzero train CONFIG` and `muzero train --resume RUN_DIR`: start or continue a training run."""
+"""`muzero train CONFIG` and `muzero train --resume RUN_DIR`: start or continue a training run;
+`muzero train CONFIG --offline STORE ...` trains on a fixed dataset (MuZero Unplugged)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from muzero.config import ConfigError, RunConfig, load_config
+from muzero.config import ConfigError, RunConfig, load_config, tomllib
+
+# What --offline sets unless the config file or a --set names the key: every sample's policy
+# target comes from a fresh search, as MuZero Unplugged reanalyses its whole dataset.
+OFFLINE_DEFAULTS = {"replay.reanalyse_fraction": "1.0"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -40,6 +45,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="with --backend ray: the cluster to join, e.g. auto or HOST:6379 (default: start "
         "one on this machine)",
     )
+    parser.add_argument(
+        "--offline",
+        nargs="+",
+        metavar="STORE",
+        default=None,
+        help="train on these stores only (run directories, folders of .mcap files or .mcap "
+        "files): no self-play, unless replay.offline_fraction < 1 mixes it in; sets "
+        "replay.reanalyse_fraction = 1 unless the config sets it",
+    )
     parser.add_argument("--seed", type=int, default=None, help="override the config's seed")
     parser.add_argument(
         "--set",
@@ -58,11 +72,37 @@ def run(args: argparse.Namespace) -> int:
     if args.resume is not None:
         if args.config is not None:
             raise ConfigError("give either CONFIG or --resume RUN_DIR, not both")
+        if args.offline:
+            raise ConfigError(
+                "--offline starts a run on its stores; an offline run resumes with --resume "
+                "RUN_DIR alone and keeps its dataset"
+            )
         return _train(None, sync=args.sync, resume=Path(args.resume), overrides=overrides, **where)
     if args.config is None:
         raise ConfigError("missing CONFIG: e.g. `muzero train configs/tictactoe.toml`")
+    if args.offline:
+        for key, value in OFFLINE_DEFAULTS.items():
+            if not _sets_key(args.config, overrides, key):
+                print(f"offline: {key} = {value} (set it to choose)", file=sys.stderr)
+                overrides.insert(0, f"{key}={value}")
     config = load_config(args.config, overrides)
-    return _train(config, run_dir=args.run_dir, sync=args.sync, **where)
+    return _train(config, run_dir=args.run_dir, sync=args.sync, offline=args.offline or (), **where)
+
+
+def _sets_key(path: str, overrides: list[str], key: str) -> bool:
+    """Whether the config file at `path` or one of the --set `overrides` sets `key`."""
+    if any(text.split("=", 1)[0].strip() == key for text in overrides):
+        return True
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except (OSError, tomllib.TOMLDecodeError):
+        return False  # load_config names what is wrong with the file
+    *sections, name = key.split(".")
+    for section in sections:
+        data = data.get(section, {})
+        if not isinstance(data, dict):
+            return False
+    return name in data
 
 
 def _train(config: RunConfig | None, **options: Any) -> int:

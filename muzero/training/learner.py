@@ -382,8 +382,14 @@ class Reanalyse:
 
 
 def learning_rate(step: int, config: TrainingConfig) -> float:
-    """lr_init * decay^(step / decay_steps) (pc1), after an optional linear warm-up."""
-    lr = config.learning_rate * config.lr_decay_rate ** (step / config.lr_decay_steps)
+    """lr_init * decay^(step / decay_steps) (pc1), or under `lr_schedule = "cosine"` lr_init *
+    (1 + cos(pi * step / training_steps)) / 2, held at 0 past the last step (MuZero Unplugged,
+    FIDELITY 5.4); either after an optional linear warm-up."""
+    if config.lr_schedule == "cosine":
+        progress = min(step / max(config.training_steps, 1), 1.0)
+        lr = config.learning_rate * 0.5 * (1.0 + math.cos(math.pi * progress))
+    else:
+        lr = config.learning_rate * config.lr_decay_rate ** (step / config.lr_decay_steps)
     if config.lr_warmup_steps > 0 and step < config.lr_warmup_steps:
         lr *= (step + 1) / config.lr_warmup_steps
     return lr

@@ -4,23 +4,27 @@ or on a Ray cluster.
 Local actors and the learner meet only in the run directory (`muzero.training.rundir`): an actor
 reads `checkpoints/latest` and writes games; the learner tails `replay/` and writes checkpoints.
 `--sync` runs both in turns in one process and is reproducible from the seed. `--backend ray`
-runs them as Ray actors (muzero/distributed/ray_backend.py), imported only then.
+runs them as Ray actors (muzero/distributed/ray_backend.py), imported only then. `--offline STORE`
+trains on a fixed dataset (`muzero.training.offline`): alone, with no actor at all, or beside
+self-play under `replay.offline_fraction` < 1.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 import games
 from muzero.checkpoint import latest_checkpoint
 from muzero.config import ConfigError, RunConfig
+from muzero.environment import make_game
 from muzero.replay.store import DirectoryTailer
 from muzero.runtime import configure_torch
 from muzero.training.actors import (
@@ -28,6 +32,14 @@ from muzero.training.actors import (
     start_actor,
     start_actor_processes,
     stop_actor_processes,
+)
+from muzero.training.offline import MANIFEST as OFFLINE_MANIFEST
+from muzero.training.offline import (
+    Dataset,
+    OfflineTrainer,
+    link_dataset,
+    open_dataset,
+    read_dataset,
 )
 from muzero.training.rundir import (
     RunPaths,
@@ -59,10 +71,15 @@ def _sigterm_as_interrupt() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
-def train_sync(config: RunConfig, paths: RunPaths, resume: bool = False) -> Trainer:
+TrainerFactory = Callable[[RunConfig, RunPaths, bool], Trainer]
+
+
+def train_sync(
+    config: RunConfig, paths: RunPaths, resume: bool = False, make_trainer: TrainerFactory = Trainer
+) -> Trainer:
     """Self-play and training in turns in one process; reproducible from `config.seed`."""
     configure_torch()
-    trainer = Trainer(config, paths, resume)
+    trainer = make_trainer(config, paths, resume)
     actor, writer = start_actor(
         config, trainer.network, paths, config.seed + 1, name=f"sync{trainer.learner.step}"
     )
@@ -124,7 +141,7 @@ class ActorProcesses:
 
 
 def start_learner(
-    config: RunConfig, paths: RunPaths, resume: bool, trainer_class: type[Trainer] = Trainer
+    config: RunConfig, paths: RunPaths, resume: bool, trainer_class: TrainerFactory = Trainer
 ) -> tuple[Trainer, DirectoryTailer]:
     """The trainer of an asynchronous run, its first checkpoint, and the tailer of its store."""
     configure_torch()
@@ -177,9 +194,11 @@ def finish_learner(trainer: Trainer, tailer: DirectoryTailer, fleet: Fleet) -> N
         trainer.close()
 
 
-def train_async(config: RunConfig, paths: RunPaths, resume: bool = False) -> Trainer:
+def train_async(
+    config: RunConfig, paths: RunPaths, resume: bool = False, make_trainer: TrainerFactory = Trainer
+) -> Trainer:
     """The learner in this process, `selfplay.num_actors` actor processes beside it."""
-    trainer, tailer = start_learner(config, paths, resume)
+    trainer, tailer = start_learner(config, paths, resume, make_trainer)
     fleet = ActorProcesses(paths, config.selfplay.num_actors or default_num_actors())
     try:
         learn(trainer, tailer, fleet)
@@ -188,6 +207,50 @@ def train_async(config: RunConfig, paths: RunPaths, resume: bool = False) -> Tra
     finally:
         finish_learner(trainer, tailer, fleet)
     return trainer
+
+
+def train_offline(
+    config: RunConfig, paths: RunPaths, resume: bool, dataset: Dataset
+) -> OfflineTrainer:
+    """The learner alone on a fixed dataset: no actor, no self-play, until the last step."""
+    configure_torch()
+    trainer = OfflineTrainer(config, paths, resume, dataset)
+    try:
+        while not trainer.done() and not stop_requested(paths):
+            trainer.train_step()
+            trainer.maybe_log()
+    except KeyboardInterrupt:
+        print("interrupted: writing a final checkpoint", file=sys.stderr)
+    finally:
+        trainer.close()
+    return trainer
+
+
+def prepare_offline(
+    config: RunConfig, paths: RunPaths | None, stores: Sequence[str | Path]
+) -> Dataset | None:
+    """The dataset of an offline run: read from `stores` for a new run (`paths` None), else the
+    one an existing run linked (None for an online run); its warnings printed."""
+    if paths is None:
+        dataset = read_dataset(stores, config, make_game(config, 1, seed=config.seed))
+    else:
+        dataset = open_dataset(paths, config)
+        if dataset is None:
+            return None
+    for warning in dataset.warnings:
+        print(f"warning: {warning}", file=sys.stderr)
+    dataset.warnings = []
+    mode = (
+        f"beside self-play, {config.replay.offline_fraction:g} of each batch"
+        if dataset.mixed
+        else "offline only, no self-play"
+    )
+    print(
+        f"offline dataset: {dataset.num_games} games, {dataset.num_positions} positions from "
+        f"{len(dataset.files)} file(s); {mode}",
+        file=sys.stderr,
+    )
+    return dataset
 
 
 def config_warnings(config: RunConfig) -> list[str]:
@@ -220,6 +283,18 @@ def config_warnings(config: RunConfig) -> list[str]:
 BACKENDS = ("local", "ray")
 
 
+def _check_offline(config: RunConfig, backend: str, offline: bool) -> None:
+    """ConfigError where the offline settings do not fit the run: a fraction without a dataset,
+    or a dataset on Ray."""
+    if not offline and config.replay.offline_fraction < 1:
+        raise ConfigError(
+            f"replay.offline_fraction = {config.replay.offline_fraction:g} is the share of each "
+            "batch drawn from an offline dataset: give one with --offline STORE"
+        )
+    if offline and backend != "local":
+        raise ConfigError("--offline trains on this machine: it takes no --backend ray")
+
+
 def run_training(
     config: RunConfig | None,
     run_dir: Path | None = None,
@@ -228,11 +303,13 @@ def run_training(
     overrides: list[str] = (),
     backend: str = "local",
     address: str | None = None,
+    offline: Sequence[str | Path] = (),
 ) -> Trainer | RayRun:
     """Entry point of `muzero train`: start or resume a run in any mode.
 
     `backend` "ray" runs on the Ray cluster at `address` (None: one started on this machine) and
-    returns the learner's `RayRun`; "local" returns the Trainer.
+    returns the learner's `RayRun`; "local" returns the Trainer. `offline` stores start an
+    offline run on them (a resumed one keeps its own).
     """
     if backend not in BACKENDS:
         raise ConfigError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
@@ -241,13 +318,32 @@ def run_training(
     if address is not None and backend != "ray":
         raise ConfigError("--address names a Ray cluster: it needs --backend ray")
     if resume is not None:
+        if offline:
+            raise ConfigError(
+                "--offline starts a run on its stores; an offline run resumes with --resume "
+                "RUN_DIR alone and keeps its dataset"
+            )
         config, paths = resume_run(resume, list(overrides))
         paths.stop_file.unlink(missing_ok=True)
+        _check_offline(config, backend, offline=(paths.root / OFFLINE_MANIFEST).exists())
+        dataset = prepare_offline(config, paths, ())
     else:
+        _check_offline(config, backend, offline=bool(offline))
+        # Read before the run directory exists: unusable data leaves no directory behind.
+        dataset = prepare_offline(config, None, offline) if offline else None
         paths = prepare_run(config, run_dir)
+        if dataset is not None:
+            link_dataset(dataset, paths)
     print(f"run directory: {paths.root}", file=sys.stderr)
     for warning in config_warnings(config):
         print(f"warning: {warning}", file=sys.stderr)
+    if dataset is not None:
+        with _sigterm_as_interrupt():
+            if not dataset.mixed:
+                return train_offline(config, paths, resume is not None, dataset)
+            train = train_sync if sync else train_async
+            make = functools.partial(OfflineTrainer, dataset=dataset)
+            return train(config, paths, resume is not None, make)
     if backend == "ray":
         from muzero.distributed.ray_backend import ray_session, train_ray
 
