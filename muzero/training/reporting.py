@@ -39,6 +39,47 @@ class MetricsLog:
             self.writer.close()
 
 
+class WaitShares:
+    """The shares of wall time each side of an asynchronous run waited on the other.
+
+    The learner waits when it is ahead of the data (`training.train_ratio`, or too few positions
+    yet); self-play waits when the learner lags the ratio (`selfplay_should_wait`), which the
+    learner sees from the same status the actors read. A side that waits much is not what bounds
+    the run: the other one is.
+    """
+
+    def __init__(self) -> None:
+        self.last = self.start = time.perf_counter()
+        self.learner = self.selfplay = 0.0
+
+    def tick(self, learner_waiting: bool, selfplay_waiting: bool) -> None:
+        """Charge the time since the last tick to the sides that were waiting through it."""
+        now = time.perf_counter()
+        elapsed, self.last = now - self.last, now
+        self.learner += elapsed * learner_waiting
+        self.selfplay += elapsed * selfplay_waiting
+
+    def shares(self) -> dict[str, float]:
+        """{"learner_wait", "selfplay_wait"} in [0, 1] since the last call (empty before any
+        tick), and start a new interval."""
+        span = self.last - self.start
+        shares = {}
+        if span > 0:
+            shares = {"learner_wait": self.learner / span, "selfplay_wait": self.selfplay / span}
+        self.start = self.last
+        self.learner = self.selfplay = 0.0
+        return shares
+
+
+def format_waits(shares: dict[str, float]) -> str:
+    """The progress line's part for `WaitShares.shares()`; empty without them."""
+    if not shares:
+        return ""
+    return (
+        f" | waiting: learner {shares['learner_wait']:.0%} self-play {shares['selfplay_wait']:.0%}"
+    )
+
+
 class Progress:
     """A live one-line progress report, printed at most every `interval` seconds."""
 

@@ -45,6 +45,7 @@ from muzero.training.rundir import (
     RunPaths,
     prepare_run,
     resume_run,
+    selfplay_should_wait,
     stop_requested,
     write_learner_status,
 )
@@ -176,12 +177,17 @@ def learn(
                     trainer.games_seen,
                 )  # fmt: skip
                 fleet.check()
-        if trainer.can_train():
+        selfplay_waiting = selfplay_should_wait(
+            trainer.learner.step, trainer.buffer.positions_added, trainer.config.training
+        )
+        learner_waiting = not trainer.can_train()
+        if not learner_waiting:
             trainer.train_step()
             if trainer.learner.step % interval == 0:
                 fleet.new_weights(trainer.learner.step)
         else:
             time.sleep(0.01)
+        trainer.waits.tick(learner_waiting, selfplay_waiting)
         trainer.maybe_log()
 
 

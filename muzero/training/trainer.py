@@ -25,7 +25,7 @@ from muzero.replay.records import GameRecord
 from muzero.replay.store import load_directory
 from muzero.runtime import resolve_device
 from muzero.training.learner import Learner, Reanalyse, sample_batch
-from muzero.training.reporting import MetricsLog, Progress
+from muzero.training.reporting import MetricsLog, Progress, WaitShares, format_waits
 from muzero.training.rundir import RunPaths
 
 
@@ -142,6 +142,9 @@ class Trainer:
             config.training.log_interval_seconds, config.training.training_steps
         )
         self.losses: dict[str, float] = {}
+        # Ticked by the asynchronous learner loop (`muzero.training.run.learn`); sync runs take
+        # turns, so neither side waits and nothing is reported.
+        self.waits = WaitShares()
         self.last_evaluation: dict[str, float] = {}
         self._evaluation: Evaluation | None = None
         self._averaged_network: torch.nn.Module | None = None
@@ -294,14 +297,20 @@ class Trainer:
             self.episode_returns = []
         if self.probe.num_players == 1:
             returns["frames"] = self.frames
+        waits = self.waits.shares()
         rates = self.progress.report(
-            self.learner.step, self.games_seen, self.buffer.positions_added, self.losses, shown
+            self.learner.step,
+            self.games_seen,
+            self.buffer.positions_added,
+            self.losses,
+            format_waits(waits) + shown,
         )
         self.metrics.log(
             self.learner.step,
             {
                 **self.losses,
                 **rates,
+                **waits,
                 **(extra or {}),
                 **returns,
                 "games": self.games_seen,

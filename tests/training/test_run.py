@@ -219,6 +219,11 @@ def test_async_run_with_an_actor_process_and_clean_interrupt(tmp_path, stop_sign
     assert not list((run_dir / "replay").glob("*.tmp")), "actors closed their segments"
     records, warnings = load_directory(run_dir / "replay")
     assert records and not warnings
+    # The progress line and metrics say what share of the time each side waited on the other.
+    assert "waiting: learner" in output
+    metrics = read_metrics(run_dir)
+    shares = [(m["learner_wait"], m["selfplay_wait"]) for m in metrics if "learner_wait" in m]
+    assert shares and all(0 <= a <= 1 and 0 <= b <= 1 for a, b in shares)
 
 
 def _running(pid: int) -> bool:
