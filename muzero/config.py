@@ -99,6 +99,12 @@ class NetworkConfig:
     # discount, as mctx's recurrent_fn returns one): the search scales each child's value by
     # 1 - P(end), and the learner trains it on every unrolled step (training.termination_*).
     termination_head: bool = False
+    # EfficientZero's value prefix (FIDELITY E2): an LSTM over g's states predicts the reward
+    # summed from the root (or the last reset) to each step instead of each step's reward; its
+    # state is reset every `lstm_horizon_len` steps (EZ: hidden size 512, horizon 5).
+    value_prefix: bool = False
+    lstm_hidden_size: int = field(default=512, metadata=_range(1))
+    lstm_horizon_len: int = field(default=5, metadata=_range(1))
 
 
 @dataclass(frozen=True)
@@ -187,6 +193,12 @@ class ReplayConfig:
     capacity: int = field(default=100_000, metadata=_range(1))
     capacity_unit: Literal["frames", "records"] = "frames"
     td_steps: int = field(default=0, metadata=_range(0))  # 0: Monte Carlo (to the game's end)
+    # EfficientZero's off-policy correction (FIDELITY E3): "age" shortens a sampled position's
+    # n-step horizon with its age, l = clip(td_steps - (positions added since it) // age_tau, 1,
+    # td_steps), at sample time; "fixed" keeps n = td_steps. age_tau counts collected positions
+    # (EZ: 0.3 x its 100k training steps = 30k transitions).
+    td_steps_schedule: Literal["fixed", "age"] = "fixed"
+    age_tau: int = field(default=30_000, metadata=_range(1))
     prioritized: bool = False
     priority_alpha: float = field(default=1.0, metadata=_range(0.0))
     priority_beta: float = field(default=1.0, metadata=_range(0.0))
@@ -483,6 +495,11 @@ def _check_combinations(config: RunConfig, source: str) -> None:
         raise ConfigError(
             f"{source}: 'training.consistency_loss_weight' > 0 needs a projector: set "
             "'network.projection_size' (EfficientZero: 1024)"
+        )
+    if config.replay.td_steps_schedule == "age" and config.replay.td_steps == 0:
+        raise ConfigError(
+            f"{source}: 'replay.td_steps_schedule' = \"age\" shortens an n-step horizon: set "
+            "'replay.td_steps' >= 1 (EfficientZero: 5), or the schedule to \"fixed\""
         )
     if config.replay.value_bootstrap == "reanalyse" and config.replay.reanalyse_fraction == 0:
         raise ConfigError(

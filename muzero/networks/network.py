@@ -4,7 +4,9 @@
 - `recurrent_inference(s, a)` = g then f: (s', r) = g(s, a), (p, v) = f(s').
 
 Hidden states are min-max scaled to [0, 1] per sample after h and after every g step (App. G),
-the same range as the action planes they are concatenated with.
+the same range as the action planes they are concatenated with. Under `network.value_prefix`
+g's reward head is EfficientZero's value prefix, an LSTM stepped along the unroll
+(`ValuePrefixHead`).
 """
 
 from __future__ import annotations
@@ -32,6 +34,9 @@ class NetworkOutput(NamedTuple):
     # [B] 1 - P(the step into this state ended the episode), from the termination head; None
     # without one (and at the root)
     continuation: torch.Tensor | None = None
+    # A value-prefix network's LSTM state (h, c), each [B, lstm_hidden_size], after this step
+    # (zeros at the root); None otherwise
+    lstm_state: tuple[torch.Tensor, torch.Tensor] | None = None
 
 
 def scale_hidden_state(s: torch.Tensor) -> torch.Tensor:
@@ -133,6 +138,71 @@ class AtariDownsample(nn.Module):
         return self.net(x)
 
 
+LSTMState = tuple[torch.Tensor, torch.Tensor]
+
+
+class ValuePrefixHead(nn.Module):
+    """EfficientZero's value prefix (FIDELITY E2): g's state, cut down to a vector, steps an
+    LSTM whose output (normalised, ReLU) an MLP reads out as reward logits. What it predicts is
+    the reward summed over the steps since the LSTM's state was last zero.
+
+    `reduce` maps next hidden states [B, *latent] to vectors [B, F] (a residual tower's 1x1 conv
+    head, or nothing on a latent vector); `norm` is EZ's batch norm on the LSTM output (a
+    layer norm beside MLP backbones, which hold no batch norm).
+    """
+
+    def __init__(
+        self, reduce: nn.Module, features: int, lstm_size: int, norm: nn.Module, out: nn.Module
+    ):
+        super().__init__()
+        self.reduce = reduce
+        self.lstm = nn.LSTM(features, lstm_size)
+        self.norm = norm
+        self.fc = out
+        self.lstm_size = lstm_size
+
+    def zero_state(self, batch: int, like: torch.Tensor) -> LSTMState:
+        """The reset state (h, c), each [B, lstm_size] of `like`'s dtype and device."""
+        zeros = like.new_zeros(batch, self.lstm_size)
+        return zeros, zeros
+
+    def read_out(self, output: torch.Tensor) -> torch.Tensor:
+        """LSTM outputs [N, lstm_size] -> reward logits [N, R]."""
+        return self.fc(torch.relu(self.norm(output)))
+
+    def forward(
+        self, next_hidden: torch.Tensor, state: LSTMState | None = None
+    ) -> tuple[torch.Tensor, LSTMState]:
+        """One step from `state` (None: the reset state): next hidden [B, *latent] -> (prefix
+        logits [B, R], the new state (h, c) [B, lstm_size] each)."""
+        x = self.reduce(next_hidden)
+        if state is None:
+            state = self.zero_state(len(x), x)
+        output, (h, c) = self.lstm(x[None], (state[0][None], state[1][None]))
+        return self.read_out(output[0]), (h[0], c[0])
+
+    def unroll(self, states: torch.Tensor, horizon: int, per_step: bool) -> torch.Tensor:
+        """Prefix logits [K, B, R] along unrolled states [K, B, *latent], the LSTM starting from
+        zero at k = 1 and again after every `horizon` steps (k = horizon + 1, 2 horizon + 1, ...).
+
+        `per_step` calls the reduction and the read-out once per step, so that their batch norms
+        see each unroll depth alone, as EZ's per-step calls do; otherwise they run once over all
+        K steps and the LSTM once per horizon, the same function in eval mode.
+        """
+        num_unroll = states.shape[0]
+        if per_step:
+            logits, state = [], None
+            for k in range(num_unroll):
+                step_logits, state = self(states[k], None if k % horizon == 0 else state)
+                logits.append(step_logits)
+            return torch.stack(logits)
+        x = self.reduce(states.flatten(0, 1)).unflatten(0, (num_unroll, -1))  # [K, B, F]
+        # Each horizon's steps are one LSTM sequence from the zero state.
+        outputs = [self.lstm(x[k : k + horizon])[0] for k in range(0, num_unroll, horizon)]
+        output = torch.cat(outputs)  # [K, B, lstm_size]
+        return self.read_out(output.flatten(0, 1)).unflatten(0, (num_unroll, -1))
+
+
 class MuZeroNetwork(nn.Module):
     """h, g and f for one game; the backbone is an MLP (vectors), a residual tower (planes) or
     the paper's Atari downsampling followed by a residual tower.
@@ -186,6 +256,9 @@ class MuZeroNetwork(nn.Module):
             self._build_resnet(config)
         else:
             self._build_atari(config)
+        self.value_prefix_horizon = 0  # the LSTM's reset period; 0: per-step rewards
+        if config.value_prefix:
+            self._build_value_prefix(config)
         for net, head in ((self.value_net, self.value_head), (self.reward_net, self.reward_head)):
             if head.kind == "categorical":
                 zero_last_linear(net)
@@ -289,6 +362,25 @@ class MuZeroNetwork(nn.Module):
             c.channels, c.head_channels, area, c.hidden_size, self.value_head.size
         )
 
+    def _build_value_prefix(self, c: NetworkConfig) -> None:
+        # g's reward head becomes the value prefix's (FIDELITY E2): EZ cuts a residual state
+        # down with a 1x1 conv, steps the LSTM, then batch norm, ReLU and an MLP.
+        size = c.lstm_hidden_size
+        out = _mlp([size, c.hidden_size, self.reward_head.size])
+        if self.backbone in ("mlp", "conv"):
+            reduce, features, norm = nn.Identity(), c.hidden_size, nn.LayerNorm(size)
+        else:
+            height, width = self.latent_shape[1:]
+            reduce = nn.Sequential(
+                nn.Conv2d(c.channels, c.head_channels, 1, bias=False),
+                nn.BatchNorm2d(c.head_channels),
+                nn.ReLU(),
+                nn.Flatten(),
+            )
+            features, norm = c.head_channels * height * width, nn.BatchNorm1d(size)
+        self.reward_net = ValuePrefixHead(reduce, features, size, norm, out)
+        self.value_prefix_horizon = c.lstm_horizon_len
+
     def _build_termination(self, c: NetworkConfig) -> None:
         if self.backbone in ("mlp", "conv"):
             self.termination_net = _mlp([c.hidden_size, c.hidden_size, 1])
@@ -338,6 +430,11 @@ class MuZeroNetwork(nn.Module):
         self, hidden: torch.Tensor, action: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """g: (hidden [B, *latent], action [B]) -> (next hidden [B, *latent], reward [B, R])."""
+        next_hidden = self.next_state(hidden, action)
+        return next_hidden, self.reward(next_hidden)
+
+    def next_state(self, hidden: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """g's state half: (hidden [B, *latent], action [B]) -> next hidden [B, *latent]."""
         if self.action_planes is not None:
             x = torch.cat([hidden, self.action_planes[action.long()].to(hidden.dtype)], dim=1)
         else:
@@ -351,8 +448,30 @@ class MuZeroNetwork(nn.Module):
         if self.dyn_out is not None:
             y = self.dyn_out(y).view(len(y), self.num_actions, -1)
             y = y[torch.arange(len(y), device=y.device), action.long()]
-        next_hidden = scale_hidden_state(y)
-        return next_hidden, self.reward_net(next_hidden)
+        return scale_hidden_state(y)
+
+    def reward(self, next_hidden: torch.Tensor) -> torch.Tensor:
+        """g's reward half: next hidden states [B, *latent] -> reward logits [B, R]; a value-prefix
+        network's prefix from the reset state, which is the one step's reward."""
+        if self.value_prefix_horizon:
+            return self.value_prefix(next_hidden)[0]
+        return self.reward_net(next_hidden)
+
+    def value_prefix(
+        self, next_hidden: torch.Tensor, state: LSTMState | None = None
+    ) -> tuple[torch.Tensor, LSTMState]:
+        """The value prefix one step on from LSTM `state` (h, c) [B, lstm_hidden_size] each (None:
+        the reset state): next hidden [B, *latent] -> (prefix logits [B, R], the new state)."""
+        if not self.value_prefix_horizon:
+            raise ValueError("this network predicts per-step rewards: set network.value_prefix")
+        return self.reward_net(next_hidden, state)
+
+    def value_prefix_unroll(self, states: torch.Tensor, per_step: bool = False) -> torch.Tensor:
+        """Prefix logits [K, B, R] along unrolled states s^1..s^K [K, B, *latent], the LSTM reset
+        before k = 1 and after every network.lstm_horizon_len steps (`ValuePrefixHead.unroll`)."""
+        if not self.value_prefix_horizon:
+            raise ValueError("this network predicts per-step rewards: set network.value_prefix")
+        return self.reward_net.unroll(states, self.value_prefix_horizon, per_step)
 
     def termination(self, hidden: torch.Tensor) -> torch.Tensor:
         """Logits [B] of P(the step into hidden [B, *latent] ended the episode)."""
@@ -389,9 +508,20 @@ class MuZeroNetwork(nn.Module):
             reward_logits=reward_logits,
         )
 
-    def recurrent_inference(self, hidden: torch.Tensor, action: torch.Tensor) -> NetworkOutput:
-        """g then f on hidden states [B, *latent] and actions [B]."""
-        next_hidden, reward_logits = self.dynamics(hidden, action)
+    def recurrent_inference(
+        self, hidden: torch.Tensor, action: torch.Tensor, lstm_state: LSTMState | None = None
+    ) -> NetworkOutput:
+        """g then f on hidden states [B, *latent] and actions [B].
+
+        A value-prefix network's `reward` is the prefix stepped on from `lstm_state` (None: the
+        reset state, so the one step's reward), and its new state comes back in `lstm_state`.
+        """
+        next_hidden = self.next_state(hidden, action)
+        new_state = None
+        if self.value_prefix_horizon:
+            reward_logits, new_state = self.value_prefix(next_hidden, lstm_state)
+        else:
+            reward_logits = self.reward(next_hidden)
         policy_logits, value_logits = self.prediction(next_hidden)
         continuation = None
         if self.termination_net is not None:
@@ -404,4 +534,5 @@ class MuZeroNetwork(nn.Module):
             value_logits=value_logits,
             reward_logits=reward_logits,
             continuation=continuation,
+            lstm_state=new_state,
         )

@@ -15,7 +15,9 @@ unfinished episodes hold context and lookahead steps that are never sampled them
 With `replay.reanalyse_fraction` f > 0 each sample is chosen for reanalyse with probability f, and
 the buffer hands out the observations and legal actions of its K + 1 unroll positions (under
 `value_bootstrap = "reanalyse"` also the legal actions of its bootstrap positions) for the
-learner's fresh search (FIDELITY 5.1).
+learner's fresh search (FIDELITY 5.1). Under `replay.td_steps_schedule = "age"` each sample's
+n-step horizon shrinks with its age (EfficientZero's off-policy correction, FIDELITY E3), and
+its windows are summed at sample time instead of read from the stored ones.
 """
 
 from __future__ import annotations
@@ -153,6 +155,8 @@ class ReplayBuffer:
         symmetries: list[tuple[np.ndarray, np.ndarray]] | None = None,
         stack_frames: int = 1,
     ):
+        if config.td_steps_schedule == "age" and config.td_steps < 1:
+            raise ValueError("replay.td_steps_schedule = 'age' needs replay.td_steps >= 1")
         self.config = config
         self.stack_frames = stack_frames
         # Gather indices per symmetry: where each new cell / action comes from.
@@ -176,6 +180,10 @@ class ReplayBuffer:
         self._reward_sum = _Growable((), np.float32)
         self._bootstrap_offset = _Growable((), np.int64)  # j - t: where the window closes
         self._bootstrap_discount = _Growable((), np.float32)
+        # For windows summed at sample time (`window_at`): nu, the value that closes a window
+        # at each position, and whether its move was random exploration (a window stops there).
+        self._nu = _Growable((), np.float32)
+        self._explored = _Growable((), np.bool_)
         self._policy = _Growable((num_actions,), np.float32)
         self._legal = _Growable((num_actions,), np.bool_)  # the roots of a reanalyse search
         self._priority = _Growable((), np.float64)
@@ -235,6 +243,9 @@ class ReplayBuffer:
         self._reward_sum.extend(windows.reward_sum.astype(np.float32))
         self._bootstrap_offset.extend(windows.bootstrap_index - np.arange(length))
         self._bootstrap_discount.extend(windows.bootstrap_discount.astype(np.float32))
+        self._nu.extend(np.asarray(nu, np.float32))
+        explored = np.zeros(length, bool) if game.explored is None else game.explored
+        self._explored.extend(np.asarray(explored, np.bool_))
         self._policy.extend(np.asarray(game.policy_targets, np.float32))
         self._legal.extend(np.asarray(game.legal_masks, np.bool_))
         # Priority |nu - z| at insertion (App. G); a small floor keeps every position sampleable.
@@ -282,6 +293,8 @@ class ReplayBuffer:
                 self._reward_sum,
                 self._bootstrap_offset,
                 self._bootstrap_discount,
+                self._nu,
+                self._explored,
                 self._policy,
                 self._legal,
                 self._priority,
@@ -318,6 +331,39 @@ class ReplayBuffer:
         # N counts sampleable positions: P(i) = 0 on the others.
         weight = (1.0 / (self._num_sampleable * p[index])) ** beta
         return index, (weight / weight.max()).astype(np.float32)
+
+    def td_horizon(self, index: np.ndarray) -> np.ndarray:
+        """The n-step horizon [B] int64 of the samples at flat positions `index` [B]:
+        `td_steps`, or under `td_steps_schedule = "age"` EfficientZero's
+        clip(td_steps - age // age_tau, 1, td_steps), age = the positions added since the
+        sample's own (1 for the newest), so that old data leans on fresh values sooner."""
+        n = self.config.td_steps
+        if self.config.td_steps_schedule == "fixed":
+            return np.full(len(index), n, np.int64)
+        age = self.positions_added - (np.asarray(index, np.int64) + self._evicted)
+        return np.clip(n - age // self.config.age_tau, 1, n).astype(np.int64)
+
+    def window_at(
+        self, pos: np.ndarray, horizon: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The n-step windows of flat positions `pos` [B, J] with horizons `horizon` [B], by
+        the rules of `targets.n_step_windows`: (reward sum [B, J] float64, offset [B, J] int64
+        of the step whose value closes the window, bootstrap discount [B, J] float64, 0 where
+        the window reaches the end of a terminated game). Gathers `max(horizon)` rewards each."""
+        n = int(horizon.max())
+        i = np.arange(n)
+        steps_left = self._steps_left.view[pos]  # T - p
+        # A cut record's window stops at its last stored step at the latest, whose nu closes it.
+        reach = np.where(self._terminated.view[pos], steps_left, steps_left - 1)
+        steps = np.minimum(horizon[:, None], reach)
+        ahead = np.minimum(pos[..., None] + i, len(self) - 1)  # [B, J, n]
+        explored = self._explored.view[ahead] & (i < steps[..., None])
+        steps = np.where(explored.any(-1), explored.argmax(-1), steps)
+        rewards = np.where(i < steps[..., None], self._reward.view[ahead], 0.0)
+        reward_sum = (rewards * self.discount ** i.astype(np.float64)).sum(-1)
+        bootstrap = steps < steps_left
+        discount = np.where(bootstrap, self.discount ** steps.astype(np.float64), 0.0)
+        return reward_sum, np.where(bootstrap, steps, steps_left - 1), discount
 
     def _observations(self, pos: np.ndarray) -> np.ndarray:
         """Network inputs [N, *obs_shape] at flat positions `pos` [N] (stacked when S > 1)."""
@@ -359,7 +405,13 @@ class ReplayBuffer:
         else:
             absorbing = terminated & ~inside
 
-        value = np.where(inside, self._value.view[pos], 0.0).astype(np.float32)
+        if self.config.td_steps_schedule == "age":
+            reward_sum, offset, discount = self.window_at(pos, self.td_horizon(index))
+            z = reward_sum + discount * self._nu.view[np.minimum(pos + offset, last)]
+        else:
+            reward_sum, z = self._reward_sum.view[pos], self._value.view[pos]
+            offset, discount = self._bootstrap_offset.view[pos], self._bootstrap_discount.view[pos]
+        value = np.where(inside, z, 0.0).astype(np.float32)
         value_mask = (inside | absorbing).astype(np.float32)
         policy = np.where(inside[..., None], self._policy.view[pos], 0.0).astype(np.float32)
         # u_{t+k} = rewards[t+k-1]: real while t+k-1 is inside the game (k >= 1).
@@ -379,10 +431,10 @@ class ReplayBuffer:
         bootstrap_pos = None
         if bootstrap_observations:
             # No symmetry needed: a value does not depend on the board's orientation.
-            bootstrap_pos = np.minimum(pos + self._bootstrap_offset.view[pos], last)
+            bootstrap_pos = np.minimum(pos + offset, last)
             flat = self._observations(bootstrap_pos.reshape(-1))
-            reward_sum = np.where(inside, self._reward_sum.view[pos], 0.0)
-            discount = np.where(inside, self._bootstrap_discount.view[pos], 0.0)
+            reward_sum = np.where(inside, reward_sum, 0.0)
+            discount = np.where(inside, discount, 0.0)
             bootstrap = {
                 "value_reward_sum": reward_sum.astype(np.float32),
                 "bootstrap_discount": discount.astype(np.float32),
@@ -480,7 +532,8 @@ class ReplayBuffer:
         """Bytes of the arrays behind the buffer (allocated, not only the live part)."""
         arrays = (
             self._obs, self._action, self._reward, self._value, self._reward_sum,
-            self._bootstrap_offset, self._bootstrap_discount, self._policy, self._legal,
+            self._bootstrap_offset, self._bootstrap_discount, self._nu, self._explored,
+            self._policy, self._legal,
             self._priority, self._steps_left, self._terminated, self._offset, self._sampleable,
             self._record_length, self._record_first, self._record_sampleable,
         )  # fmt: skip

@@ -25,7 +25,7 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 import torch
@@ -42,9 +42,23 @@ class NonFiniteLossError(RuntimeError):
     """The loss became NaN or infinite; training stops instead of corrupting the checkpoint."""
 
 
+class _ScaleGradient(torch.autograd.Function):
+    """The identity whose backward multiplies the gradient by a constant."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, scale: float) -> torch.Tensor:
+        ctx.scale = scale
+        return x.view_as(x)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor, None]:
+        return grad * ctx.scale, None
+
+
 def scale_gradient(x: torch.Tensor, scale: float) -> torch.Tensor:
-    """Identity in the forward pass; multiplies the gradient by `scale` in the backward pass."""
-    return x * scale + x.detach() * (1.0 - scale)
+    """Identity in the forward pass; multiplies the gradient by `scale` in the backward pass
+    (pc1's x * s + stop_gradient(x) * (1 - s), as one op each way instead of four)."""
+    return _ScaleGradient.apply(x, scale)
 
 
 def negative_cosine_similarity(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
@@ -78,9 +92,10 @@ def _has_termination_head(network: MuZeroNetwork) -> bool:
 
 
 def _has_batch_norm(network: MuZeroNetwork) -> bool:
-    """Whether f (the policy and value nets, else the whole module) holds batch norm; the
-    projector's does not count, as it never sees f's stacked call."""
-    nets = [getattr(network, n) for n in ("policy_net", "value_net") if hasattr(network, n)]
+    """Whether the heads (the policy, value and reward nets, else the whole module) hold batch
+    norm; the projector's does not count, as it never sees the heads' stacked call."""
+    names = ("policy_net", "value_net", "reward_net")
+    nets = [getattr(network, n) for n in names if hasattr(network, n)]
     return any(
         isinstance(m, torch.nn.modules.batchnorm._BatchNorm)
         for net in nets or [network]
@@ -98,20 +113,26 @@ def consistency_loss(
     the projected unrolled states `unrolled` [K, B, *latent] and the projection of h on the real
     observations `next_observation` [B, K, *obs], whose branch has no gradient (SimSiam).
 
-    Only the real states, `mask` [K, B] = 1, enter the projector: its batch norm would otherwise
+    Each unroll step is projected as a batch of its own, as EZ's per-step calls do, so that the
+    projector's batch norms (and h's on the target branch) normalise each depth by its own
+    statistics. Only the real states, `mask` [K, B] = 1, enter them: batch norm would otherwise
     pool the padding past episode ends into every sample's statistics. The rest are 0.
     """
     num_unroll, batch = unrolled.shape[:2]
-    real = mask.flatten() > 0  # [K * B], k-major as the flattened states
-    loss = torch.zeros(num_unroll * batch, device=unrolled.device)
-    if int(real.sum()) < 2:  # batch norm needs two samples
-        return loss.view(num_unroll, batch)
-    with torch.no_grad():
-        target_obs = next_observation.transpose(0, 1).flatten(0, 1)[real]  # [N, *obs]
-        target = network.project(network.representation(target_obs), online=False)
-    online = network.project(unrolled.flatten(0, 1)[real], online=True)
-    loss = loss.masked_scatter(real, negative_cosine_similarity(online, target))
-    return loss.view(num_unroll, batch)
+    real = mask > 0
+    counts = real.sum(1).tolist()  # one host sync for all K steps
+    steps = []
+    for k in range(num_unroll):
+        loss = torch.zeros(batch, device=unrolled.device)
+        if counts[k] >= 2:  # batch norm needs two samples
+            rows = real[k]
+            with torch.no_grad():
+                observed = network.representation(next_observation[:, k][rows])
+                target = network.project(observed, online=False)
+            online = network.project(unrolled[k][rows], online=True)
+            loss = loss.masked_scatter(rows, negative_cosine_similarity(online, target))
+        steps.append(loss)
+    return torch.stack(steps)
 
 
 def termination_loss(
@@ -145,6 +166,25 @@ def termination_loss(
     return loss * mask
 
 
+def value_prefix_targets(
+    reward: torch.Tensor, mask: torch.Tensor | None, horizon: int
+) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """EfficientZero's value-prefix targets (FIDELITY E2) from step rewards u_{t+1..t+K} [K, B]:
+    at step k the undiscounted sum of u since the LSTM's last reset, which comes before k = 1 and
+    after every `horizon` steps, so k = 1..H sums u_{t+1..t+k}, k = H+1 starts again. `mask`
+    [K, B] (0 where u is unknown, past a record's cut) masks every prefix that includes such a u.
+    """
+    num_unroll, batch = reward.shape
+    pad = -num_unroll % horizon
+    # [segments, H, B]: one row per horizon, summed along it.
+    segments = torch.nn.functional.pad(reward, (0, 0, 0, pad)).view(-1, horizon, batch)
+    prefix = segments.cumsum(1).view(-1, batch)[:num_unroll]
+    if mask is None:
+        return prefix, None
+    known = torch.nn.functional.pad(mask, (0, 0, 0, pad), value=1.0).view(-1, horizon, batch)
+    return prefix, known.cumprod(1).view(-1, batch)[:num_unroll]
+
+
 def recurrent_step_scale(
     policy_mask: np.ndarray, num_unroll: int, config: TrainingConfig
 ) -> torch.Tensor:
@@ -167,55 +207,121 @@ def recurrent_step_scale(
     return step_scale
 
 
-def unrolled_loss(
-    network: MuZeroNetwork, batch: Batch, config: TrainingConfig, device: torch.device | str = "cpu"
-) -> LossOutput:
-    """The MuZero loss of one batch: initial inference at t, then K recurrent steps."""
+class UnrollTensors(NamedTuple):
+    """A batch's inputs and targets as tensors, step-major: what `muzero_losses` reads."""
+
+    observation: torch.Tensor  # [B, *obs_shape]
+    actions: torch.Tensor  # [B, K] int64
+    value: torch.Tensor  # [K + 1, B] z_{t+k}
+    reward: torch.Tensor  # [K + 1, B] u_{t+k} (row 0 unused)
+    policy: torch.Tensor  # [K + 1, B, A] pi_{t+k}
+    value_mask: torch.Tensor  # [K + 1, B]
+    policy_mask: torch.Tensor  # [K + 1, B]
+    reward_mask: torch.Tensor | None  # [K + 1, B], or None: every reward is known
+    step_scale: torch.Tensor  # [K + 1, B] or [K + 1, 1] s_k
+
+
+def unroll_tensors(
+    batch: Batch, config: TrainingConfig, device: torch.device | str = "cpu"
+) -> UnrollTensors:
+    """`batch`'s arrays as the tensors of `UnrollTensors` (no copy where dtype and device fit)."""
 
     def tensor(a: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(a, device=device)
 
-    observation = tensor(batch.observation)
-    actions = tensor(batch.actions)  # [B, K]
-    # Targets and masks are [B, K + 1]; the losses below are computed on [K + 1, B].
-    z, u, pi = tensor(batch.target_value).T, tensor(batch.target_reward).T, batch.target_policy
-    pi = tensor(pi).transpose(0, 1)  # [K + 1, B, A]
-    value_mask, policy_mask = tensor(batch.value_mask).T, tensor(batch.policy_mask).T
-    weight = tensor(batch.weight)
-    num_unroll = actions.shape[1]
+    actions = tensor(batch.actions)
+    return UnrollTensors(
+        observation=tensor(batch.observation),
+        actions=actions,
+        value=tensor(batch.target_value).T,
+        reward=tensor(batch.target_reward).T,
+        policy=tensor(batch.target_policy).transpose(0, 1),
+        value_mask=tensor(batch.value_mask).T,
+        policy_mask=tensor(batch.policy_mask).T,
+        reward_mask=None if batch.reward_mask is None else tensor(batch.reward_mask).T,
+        step_scale=recurrent_step_scale(batch.policy_mask, actions.shape[1], config).to(device),
+    )
 
-    hidden = network.representation(observation)
+
+def muzero_losses(
+    network: MuZeroNetwork, t: UnrollTensors
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The unroll and its three losses: tensors in, tensors out (no numpy, no host sync).
+
+    Returns the per-sample value, reward and policy losses [B] (each summed over k with s_k),
+    the states s^0..s^K [K + 1, B, *latent] and the value logits at k = 0 [B, V].
+    A value-prefix network (FIDELITY E2) trains its prefix against `value_prefix_targets`.
+    """
+    num_unroll = t.actions.shape[1]
+    # The heads (f, and g's reward) do not feed the unroll, so they can run once over all
+    # states: fewer, larger ops. Batch norm would then pool its statistics over unroll depths,
+    # so a network with batch norm keeps one call per step, as the paper does.
+    per_step = _has_batch_norm(network)
+    horizon = getattr(network, "value_prefix_horizon", 0)
+    hidden = network.representation(t.observation)
     hiddens, reward_logits = [hidden], []
     for k in range(1, num_unroll + 1):
         if k > 1:
             # Halve the gradient entering this dynamics step; step k-1's heads saw it unscaled.
             hidden = scale_gradient(hidden, 0.5)
-        hidden, step_reward_logits = network.dynamics(hidden, actions[:, k - 1])
+        if per_step and not horizon:
+            hidden, step_reward_logits = network.dynamics(hidden, t.actions[:, k - 1])
+            reward_logits.append(step_reward_logits)
+        else:
+            hidden = network.next_state(hidden, t.actions[:, k - 1])
         hiddens.append(hidden)
-        reward_logits.append(step_reward_logits)
+    states = torch.stack(hiddens)  # [K + 1, B, *latent]
 
-    # f does not feed the unroll, so it can run once over all K + 1 states: a third of the
-    # small-op overhead on tic-tac-toe. Batch norm would then pool its statistics over unroll
-    # depths, so a network with batch norm keeps one call per step, as the paper does.
-    if _has_batch_norm(network):
+    if per_step:
         heads = [network.prediction(h) for h in hiddens]
         policy_logits = torch.stack([p for p, _ in heads])
         value_logits = torch.stack([v for _, v in heads])
+        reward_logits = torch.stack(reward_logits) if reward_logits else None
     else:
-        policy_logits, value_logits = network.prediction(torch.stack(hiddens).flatten(0, 1))
+        policy_logits, value_logits = network.prediction(states.flatten(0, 1))
         policy_logits = policy_logits.unflatten(0, (num_unroll + 1, -1))  # [K + 1, B, A]
         value_logits = value_logits.unflatten(0, (num_unroll + 1, -1))  # [K + 1, B, V]
+        if num_unroll > 0 and not horizon:
+            reward_logits = network.reward(states[1:].flatten(0, 1))
+            reward_logits = reward_logits.unflatten(0, (num_unroll, -1))  # [K, B, R]
+    if num_unroll > 0 and horizon:
+        reward_logits = network.value_prefix_unroll(states[1:], per_step)  # [K, B, R]
 
-    step_scale = recurrent_step_scale(batch.policy_mask, num_unroll, config).to(device)
-    value_loss = (step_scale * value_mask * network.value_head.loss(value_logits, z)).sum(0)
-    policy_loss = (step_scale * policy_mask * policy_cross_entropy(policy_logits, pi)).sum(0)
+    step_scale = t.step_scale
+    value_loss = (step_scale * t.value_mask * network.value_head.loss(value_logits, t.value)).sum(0)
+    policy_loss = policy_cross_entropy(policy_logits, t.policy)
+    policy_loss = (step_scale * t.policy_mask * policy_loss).sum(0)
     if num_unroll > 0:  # no reward loss at k = 0 (FIDELITY 4.3)
-        step_reward_loss = network.reward_head.loss(torch.stack(reward_logits), u[1:])
-        if batch.reward_mask is not None:
-            step_reward_loss = step_reward_loss * tensor(batch.reward_mask).T[1:]
+        reward = t.reward[1:]
+        reward_mask = None if t.reward_mask is None else t.reward_mask[1:]
+        if horizon:
+            reward, reward_mask = value_prefix_targets(reward, reward_mask, horizon)
+        step_reward_loss = network.reward_head.loss(reward_logits, reward)
+        if reward_mask is not None:
+            step_reward_loss = step_reward_loss * reward_mask
         reward_loss = (step_scale[1:] * step_reward_loss).sum(0)
     else:
         reward_loss = torch.zeros_like(value_loss)
+    return value_loss, reward_loss, policy_loss, states, value_logits[0]
+
+
+def unrolled_loss(
+    network: MuZeroNetwork,
+    batch: Batch,
+    config: TrainingConfig,
+    device: torch.device | str = "cpu",
+) -> LossOutput:
+    """The MuZero loss of one batch: initial inference at t, then K recurrent steps; the
+    optional consistency and termination terms run on the states `muzero_losses` returns."""
+    t = unroll_tensors(batch, config, device)
+    value_loss, reward_loss, policy_loss, states, value_logits_0 = muzero_losses(network, t)
+    num_unroll = t.actions.shape[1]
+    step_scale, policy_mask = t.step_scale, t.policy_mask
+    weight = torch.as_tensor(batch.weight, device=device)
+
+    def tensor(a: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(a, device=device)
+
     if config.consistency_loss_weight > 0 and num_unroll > 0:
         if batch.next_observation is None:
             raise ValueError(
@@ -224,18 +330,18 @@ def unrolled_loss(
             )
         # Only real states t+k have an observation to compare with.
         per_step = consistency_loss(
-            network, torch.stack(hiddens[1:]), tensor(batch.next_observation), policy_mask[1:]
+            network, states[1:], tensor(batch.next_observation), policy_mask[1:]
         )
         consistency = (step_scale[1:] * per_step).sum(0)
     else:
         consistency = torch.zeros_like(value_loss)
     if _has_termination_head(network) and num_unroll > 0:
-        per_step = termination_loss(network, torch.stack(hiddens[1:]), batch, config, device)
+        per_step = termination_loss(network, states[1:], batch, config, device)
         termination = (step_scale[1:] * per_step).sum(0)
     else:
         termination = torch.zeros_like(value_loss)
-    value_0 = network.value_head.to_scalar(value_logits[0].detach())
-    priority = (value_0 - z[0]).abs().cpu().numpy()
+    value_0 = network.value_head.to_scalar(value_logits_0.detach())
+    priority = (value_0 - t.value[0]).abs().cpu().numpy()
 
     def reduce(per_sample: torch.Tensor) -> torch.Tensor:
         return (per_sample * weight).mean()

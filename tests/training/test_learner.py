@@ -41,9 +41,15 @@ class LinearModel(nn.Module):
     def representation(self, obs):
         return self.a * obs.float()
 
+    def next_state(self, hidden, action):
+        return hidden + self.b
+
+    def reward(self, hidden):
+        return torch.zeros_like(hidden)
+
     def dynamics(self, hidden, action):
-        nxt = hidden + self.b
-        return nxt, torch.zeros_like(nxt)
+        nxt = self.next_state(hidden, action)
+        return nxt, self.reward(nxt)
 
     def prediction(self, hidden):
         return torch.zeros(hidden.shape[0], 2), self.c * hidden
@@ -229,7 +235,8 @@ def test_non_finite_loss_stops_with_a_clear_message():
 
 
 def test_one_prediction_call_matches_one_call_per_step(monkeypatch):
-    """Without batch norm f runs once over all K + 1 states: same loss, same gradients."""
+    """Without batch norm the heads run once over all states (f over K + 1, g's reward over K):
+    the same loss and gradients as one dynamics and prediction call per step."""
     torch.manual_seed(0)
     network = MuZeroNetwork(
         (2, 3, 3), 9, NetworkConfig(backbone="mlp", value_head="categorical", support_size=5)
@@ -312,12 +319,13 @@ def test_consistency_target_branch_carries_no_gradient(monkeypatch):
     network.zero_grad()
     loss.total.backward()
     got = [p.grad.clone() for p in network.repr_net.parameters()]
-    with torch.no_grad():
-        obs = torch.as_tensor(batch.next_observation).transpose(0, 1).flatten(0, 1)
-        constant = network.project(network.representation(obs), online=False)
+    with torch.no_grad():  # one batch per unroll step, as the loss projects them
+        obs = torch.as_tensor(batch.next_observation)
+        steps = [network.project(network.representation(obs[:, k]), online=False) for k in range(K)]
+    constants = iter(steps)
     project = network.project
     monkeypatch.setattr(
-        network, "project", lambda h, online: project(h, online) if online else constant
+        network, "project", lambda h, online: project(h, online) if online else next(constants)
     )
     network.zero_grad()
     unrolled_loss(network, batch, config).total.backward()
