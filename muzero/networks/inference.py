@@ -8,6 +8,7 @@ beside them, and hands the tree each step's reward as the difference of consecut
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -167,9 +168,7 @@ class NetworkSearch:
         num_simulations: int | None = None,
     ) -> SearchResult:
         """Search from root outputs and hidden states [B, *latent] that `root_inference` gave."""
-        config = self.config
-        if num_simulations is not None and num_simulations != config.num_simulations:
-            config = replace(config, num_simulations=num_simulations)
+        config = self.search_config(num_simulations)
         batch = hidden.shape[0]
         shape = (batch, config.num_simulations + 1, *hidden.shape[1:])
         if self._hidden is None or self._hidden.shape != shape:
@@ -184,9 +183,31 @@ class NetworkSearch:
                 nodes.clear_roots()  # every other node is written before it is read
         else:
             self._prefix = None
+        return self.tree_search(
+            root, self._recurrent, legal_mask, config, rng, temperature, add_noise
+        )
+
+    def search_config(self, num_simulations: int | None = None) -> SearchConfig:
+        """The search settings, with `num_simulations` for this one search where given."""
+        if num_simulations is None or num_simulations == self.config.num_simulations:
+            return self.config
+        return replace(self.config, num_simulations=num_simulations)
+
+    def tree_search(
+        self,
+        root: RootInference,
+        expand: Callable[[np.ndarray, np.ndarray, int], RecurrentInference],
+        legal_mask: np.ndarray,
+        config: SearchConfig,
+        rng: np.random.Generator,
+        temperature: float | np.ndarray,
+        add_noise: bool,
+    ) -> SearchResult:
+        """The configured search from `root` over legal actions [B, A], `expand` (parent [B],
+        action [B], new node) -> RecurrentInference answering each simulation's expansions."""
         return search(
             root,
-            self._recurrent,
+            expand,
             np.asarray(legal_mask, bool),
             config,
             discount=self.discount,

@@ -18,7 +18,6 @@ for the mover, pettingzoo's rule; f's prior on those actions is set to 0.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import replace
 
 import numpy as np
 import torch
@@ -27,7 +26,7 @@ from games.base import VectorGame
 from muzero.config import SearchConfig
 from muzero.networks import MuZeroNetwork
 from muzero.networks.inference import NetworkSearch
-from muzero.search import RecurrentInference, RootInference, SearchResult, search
+from muzero.search import RecurrentInference, RootInference, SearchResult
 
 # The prior logit of an illegal action: finite, so that Gumbel's log prior stays a number.
 ILLEGAL_LOGIT = -1e9
@@ -91,9 +90,7 @@ class RulesSearch(NetworkSearch):
     ) -> SearchResult:
         """Search from root outputs and the root positions `hidden` [B, *state] that
         `root_inference` gave."""
-        config = self.config
-        if num_simulations is not None and num_simulations != config.num_simulations:
-            config = replace(config, num_simulations=num_simulations)
+        config = self.search_config(num_simulations)
         states = np.asarray(hidden)
         shape = (len(states), config.num_simulations + 1, *states.shape[1:])
         if self._states is None or self._states.shape != shape:
@@ -101,17 +98,7 @@ class RulesSearch(NetworkSearch):
             self._terminal = np.empty(shape[:2], bool)
         self._states[:, 0] = states
         self._terminal[:, 0] = False  # a root has a legal action (the search checks it)
-        return search(
-            root,
-            self._expand,
-            np.asarray(legal_mask, bool),
-            config,
-            discount=self.discount,
-            two_player=self.two_player,
-            rng=rng,
-            temperature=temperature,
-            add_noise=add_noise,
-        )
+        return self.tree_search(root, self._expand, legal_mask, config, rng, temperature, add_noise)
 
     def _expand(self, parent: np.ndarray, action: np.ndarray, new_node: int) -> RecurrentInference:
         # `root_inference` refreshed the folded copy for this search (once per move, not twice).
