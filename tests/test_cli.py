@@ -22,7 +22,7 @@ def one_line_error(capsys: pytest.CaptureFixture[str]) -> str:
 @pytest.mark.parametrize(
     ("command", "options"),
     [
-        ("train", ["--run-dir", "--sync", "--resume", "--seed", "--set"]),
+        ("train", ["--run-dir", "--sync", "--resume", "--seed", "--set", "--offline"]),
         (
             "evaluate",
             [
@@ -53,6 +53,7 @@ def one_line_error(capsys: pytest.CaptureFixture[str]) -> str:
         ("play", ["--second", "--num-simulations", "--seed"]),
         ("replay", ["--game", "--follow", "--export", "--model", "--json"]),
         ("diagnose", ["--checkpoint", "--report", "--segments", "--live-weights", "--json"]),
+        ("convert", ["--game"]),
     ],
 )
 def test_every_subcommand_help_exits_0_and_names_its_options(capsys, command, options):
@@ -79,7 +80,7 @@ def test_help_lists_every_command_without_importing_torch():
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True
     )
     assert result.stdout.splitlines()[-1] == "exit 0 False"
-    for command in ("train", "evaluate", "league", "play", "replay", "diagnose"):
+    for command in ("train", "evaluate", "league", "play", "replay", "diagnose", "convert"):
         assert f"\n    {command} " in result.stdout
 
 
