@@ -129,6 +129,21 @@ GUMBEL_KEYS = (
     "rescale_values", "rescale_epsilon",
 )  # fmt: skip
 
+# The successors' switches and the modes beside MuZero, each off at its default in both paper
+# configs.
+SUCCESSOR_DEFAULTS = {
+    "network.value_prefix": "EfficientZero's value prefix (E2); MuZero predicts step rewards",
+    "network.lstm_hidden_size": "the value prefix's LSTM, and there is none",
+    "network.lstm_horizon_len": "the value prefix's LSTM, and there is none",
+    "search.model": "the default, MuZero's learned g; 'rules' is the AlphaZero mode",
+    "replay.reanalyse_fraction": "Reanalyse is off in the paper's MuZero (0)",
+    "replay.reanalyse_network": "Reanalyse is off in the paper's MuZero",
+    "replay.offline_fraction": "offline training only (muzero train --offline)",
+    "replay.td_steps_schedule": "the default, MuZero's fixed n (EfficientZero's E3 ages it)",
+    "replay.age_tau": "the off-policy correction's, which is off",
+    "training.lr_schedule": "the default, the pseudocode's exponential decay",
+}
+
 # Keys the file leaves to their defaults: where the run's processes go (the machine's, set with
 # --set), and what nothing in this set-up reads. "section.*" stands for a whole section.
 LEFT_OUT = {
@@ -137,20 +152,11 @@ LEFT_OUT = {
     "network.num_layers": "MLP backbones only",
     "network.dynamics_output": "MLP backbones only (a residual g takes 'shared')",
     "network.predictor_hidden_size": "the projector's, and there is none",
-    "network.value_prefix": "EfficientZero's value prefix (E2); MuZero predicts step rewards",
-    "network.lstm_hidden_size": "the value prefix's LSTM, and there is none",
-    "network.lstm_horizon_len": "the value prefix's LSTM, and there is none",
     **{f"search.{key}": "Gumbel MuZero only" for key in GUMBEL_KEYS},
-    "search.model": "the default, MuZero's learned g; 'rules' is the AlphaZero mode",
+    **SUCCESSOR_DEFAULTS,
     "selfplay.temperature_moves": "board games only: a temperature schedule is set",
     "replay.priority_beta_final": "beta is not annealed",
     "replay.augment_symmetries": "Atari declares no symmetries",
-    "replay.reanalyse_fraction": "Reanalyse is off in the paper's MuZero (0)",
-    "replay.reanalyse_network": "Reanalyse is off in the paper's MuZero",
-    "replay.offline_fraction": "offline training only (muzero train --offline)",
-    "replay.td_steps_schedule": "the default, MuZero's fixed n (EfficientZero's E3 ages it)",
-    "replay.age_tau": "the off-policy correction's, which is off",
-    "training.lr_schedule": "the default, the pseudocode's exponential decay",
     "training.termination_loss_weight": "no termination head",
     "training.termination_pos_weight": "no termination head",
     "training.target_update_interval": "no target network (replay.value_bootstrap = 'search')",
