@@ -12,6 +12,7 @@ import json
 import os
 import platform
 import signal
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -126,6 +127,18 @@ def machine_info(cpuinfo: str | None = None) -> dict[str, object]:
         "torch": torch_version,
         "python": platform.python_version(),
     }
+
+
+def rate_per_second(work: Callable[[], int], seconds: float, repeats: int, count: int = 0) -> float:
+    """The median over `repeats` runs of the units per second `work()` returns (each call its
+    number of units), a run lasting about `seconds`, or `count` units where `count` > 0."""
+    rates = []
+    for _ in range(repeats):
+        done, start = 0, time.perf_counter()
+        while done < count if count else time.perf_counter() - start < seconds:
+            done += work()
+        rates.append(done / (time.perf_counter() - start))
+    return statistics.median(rates)
 
 
 def print_result(result: dict) -> None:

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from muzero.benchmarking import print_result
+from muzero.benchmarking import print_result, rate_per_second
 from muzero.config import RunConfig, load_config
 from muzero.environment import build_network, make_game
 from muzero.replay.records import GameRecord
@@ -115,14 +115,12 @@ def measure(path: str, overrides: list[str], seconds: float, steps: int, repeats
     flops = step_flops(learner, sample_batch(buffer, t, rng))
     for _ in range(3):  # warm-up
         learner.train_step(sample_batch(buffer, t, rng))
-    rates = []
-    for _ in range(repeats):
-        done, start = 0, time.perf_counter()
-        while done < steps if steps else time.perf_counter() - start < seconds:
-            learner.train_step(sample_batch(buffer, t, rng))
-            done += 1
-        rates.append(done / (time.perf_counter() - start))
-    steps_per_s = statistics.median(rates)
+
+    def step() -> int:
+        learner.train_step(sample_batch(buffer, t, rng))
+        return 1
+
+    steps_per_s = rate_per_second(step, seconds, repeats, steps)
     return {
         "config": config.name,
         "parameters": sum(p.numel() for p in network.parameters()),

@@ -18,14 +18,12 @@ The last line of output is one JSON object.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
 import torch
 from bench_learner import random_games
 
-from muzero.benchmarking import print_result
+from muzero.benchmarking import print_result, rate_per_second
 from muzero.config import load_config
 from muzero.environment import build_network
 from muzero.runtime import configure_torch
@@ -38,17 +36,6 @@ DEFAULT_CONFIGS = [
     "configs/minatar_breakout.toml",
     "configs/atari_small.toml",
 ]
-
-
-def timed(work, seconds: float, repeats: int) -> float:
-    """The median over `repeats` runs of about `seconds` of `work()`'s count per second."""
-    rates = []
-    for _ in range(repeats):
-        count, start = 0, time.perf_counter()
-        while time.perf_counter() - start < seconds:
-            count += work()
-        rates.append(count / (time.perf_counter() - start))
-    return statistics.median(rates)
 
 
 def measure(path: str, overrides: list[str], seconds: float, repeats: int) -> dict:
@@ -72,7 +59,7 @@ def measure(path: str, overrides: list[str], seconds: float, repeats: int) -> di
         return reanalyse_targets(search, batch, reanalyse.rng, reanalyse.add_noise)[1]
 
     reanalyse_batch()  # warm-up: compiles the search
-    reanalysed = timed(reanalyse_batch, seconds, repeats)
+    reanalysed = rate_per_second(reanalyse_batch, seconds, repeats)
     actor = make_selfplay_actor(config, network, config.seed, "bench")
 
     def move() -> int:
@@ -80,7 +67,7 @@ def measure(path: str, overrides: list[str], seconds: float, repeats: int) -> di
         return actor.game.num_envs
 
     move()
-    produced = timed(move, seconds, repeats)
+    produced = rate_per_second(move, seconds, repeats)
     return {
         "config": config.name,
         "batch_size": training.batch_size,

@@ -11,7 +11,13 @@ from pathlib import Path
 
 import pytest
 
-from muzero.benchmarking import first_at_cap, machine_info, print_result, wait_or_stop
+from muzero.benchmarking import (
+    first_at_cap,
+    machine_info,
+    print_result,
+    rate_per_second,
+    wait_or_stop,
+)
 
 X86 = """processor\t: 0
 vendor_id\t: AuthenticAMD
@@ -111,3 +117,14 @@ def test_no_checkpoint_at_the_cap_scores_them_all_and_gives_none(capsys):
     rows, hit = first_at_cap([(1.0, Path("0")), (2.0, Path("250"))], score)
     assert hit is None and scored == ["0", "250"] and len(rows) == 2
     assert all("weights" not in json.loads(line) for line in capsys.readouterr().err.splitlines())
+
+
+def test_rate_per_second_stops_at_the_count_and_takes_the_median():
+    calls = []
+
+    def work() -> int:
+        calls.append(1)
+        return 5
+
+    assert rate_per_second(work, seconds=100.0, repeats=3, count=20) > 0
+    assert len(calls) == 3 * 4  # 20 units of 5 per run, whatever the seconds
